@@ -1,0 +1,25 @@
+# torquelimits: joint torque limits from motion capture (Xie et al. 2023, Section 4).
+# Run from the repository root: `snakemake --cores 2`. Settings: config.yaml (schema below).
+from snakemake.utils import min_version, validate
+
+min_version("9.0")
+
+
+configfile: "config.yaml"
+
+
+validate(config, "workflow/schemas/config.schema.yaml")
+
+
+include: "workflow/rules/common.smk"
+include: "workflow/rules/demo.smk"
+include: "workflow/rules/corpus.smk"
+include: "workflow/rules/body.smk"
+include: "workflow/rules/dynamics.smk"
+include: "workflow/rules/limits.smk"
+
+
+rule all:
+    input:
+        model_receipt(),
+        expand(f"{RESULTS}/{{corpus}}/clip_summary.parquet", corpus=CORPORA),

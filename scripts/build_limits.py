@@ -1,0 +1,38 @@
+"""Snakemake script: samples Parquet files -> published torque-limit package (issue 5).
+
+Inputs: ``snakemake.input.samples`` (list of samples Parquet files, possibly several
+corpora) and ``snakemake.input.manifests`` (corpus manifests with clip_id, path,
+sha256).  Params: ``snakemake.params.limits`` (the ``limits`` config section) and
+``snakemake.params.config`` (the full config).  Output: ``snakemake.output.receipt``,
+a small JSON file.  The package directory itself is not a Snakemake output, because
+Snakemake deletes outputs before a rerun and a published version must never vanish;
+it is published atomically by :func:`torquelimits.model_package.build_and_publish`.
+No ``from __future__`` import: Snakemake prepends a preamble to this file.
+"""
+
+import json
+from pathlib import Path
+
+import pandas as pd
+import torch
+
+from torquelimits.model_package import build_and_publish
+
+
+def main(snakemake) -> None:  # noqa: ANN001 - the object Snakemake injects
+    torch.set_num_threads(1)  # one thread per process: determinism and a fair share of the CPU
+    samples_files = [Path(p) for p in snakemake.input.samples]
+    manifest_files = [Path(p) for p in snakemake.input.manifests]
+    if not samples_files:
+        raise ValueError("build_limits: snakemake.input.samples is empty")
+    samples = pd.concat([pd.read_parquet(p) for p in samples_files], ignore_index=True)
+    manifests = [pd.read_parquet(p) for p in manifest_files]
+    receipt = build_and_publish(samples, manifests, dict(snakemake.params.limits),
+                                dict(snakemake.params.config), input_files=samples_files)
+    out = Path(snakemake.output.receipt)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(receipt, indent=2, sort_keys=True) + "\n", encoding="utf-8")
+
+
+if "snakemake" in globals():  # run by Snakemake's script directive
+    main(snakemake)  # type: ignore[name-defined]  # noqa: F821

@@ -1,0 +1,15 @@
+"""Snakemake script: list a corpus into a sharded manifest and a rejected-clips table."""
+
+import logging
+
+from torquelimits.corpus import build_manifest
+
+logging.basicConfig(filename=snakemake.log[0], level=logging.INFO, format="%(asctime)s %(message)s")
+corpus = snakemake.params.corpus
+manifest, rejected = build_manifest(corpus, corpus["shards"], strict=snakemake.params.strict)
+for row in rejected.itertuples():
+    logging.warning("rejected %s: %s", row.clip_id, row.reason)
+logging.info("corpus %s: %d clips, %d frames, %d rejected", corpus["name"], len(manifest),
+             manifest["frames"].sum(), len(rejected))
+manifest.to_parquet(snakemake.output.manifest, index=False)
+rejected.to_parquet(snakemake.output.rejected, index=False)

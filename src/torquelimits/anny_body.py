@@ -1,0 +1,187 @@
+"""Anny body meshes with the ``cmu_mb`` rig (31 bones named as in CMU BVH), built offline.
+
+anny 0.6.2 builds everything from the MakeHuman assets that ship inside the wheel
+(``anny/data/mpfb2``): ``anny.Anny(rig="cmu_mb", topology="anny")`` needs no download. The
+first construction in a fresh anny cache takes about a minute and writes ~0.8 GB of model data
+under anny's own cache (``ANNY_CACHE_DIR``, default ``~/.cache/anny``, or ``anny_data_dir``);
+later constructions load it in under a second. On top of that, each evaluated body (one
+phenotype) is cached here as a small ``.npz`` under the caller's ``cache_dir``.
+
+Phenotype values are anny's, each in [0, 1]: gender 0 = male, 1 = female; age 2/3 is anny's
+"young" anchor (MakeHuman's young adult, 25 years), which is the default here because the
+mocap subjects are adults; muscle, weight, proportions 0.5 = average.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import json
+from collections.abc import Mapping
+from pathlib import Path
+
+import numpy as np
+
+from torquelimits.body import DEFAULT_DENSITY, BodyMesh, BodyModelError
+from torquelimits.motion import Skeleton, forward_kinematics
+
+#: Default phenotype: a young adult of average build, gender-neutral.
+DEFAULT_PHENOTYPE: dict[str, float] = dict(gender=0.5, age=2 / 3, muscle=0.5, weight=0.5,
+                                           height=0.5, proportions=0.5)
+ANNY_RIG = "cmu_mb"
+ANNY_TOPOLOGY = "anny"
+_CACHE_VERSION = 1
+
+
+@functools.lru_cache(maxsize=2)
+def _anny_model(anny_data_dir: str | None):
+    import anny
+    import anny.paths
+
+    if anny_data_dir is not None:
+        anny.paths.set_anny_cache_path(anny_data_dir)
+    return anny.Anny(rig=ANNY_RIG, topology=ANNY_TOPOLOGY)
+
+
+def _evaluate(phenotype: Mapping[str, float], anny_data_dir: str | None) -> dict[str, np.ndarray]:
+    """Rest mesh of one phenotype: vertices (V,3) m Z up, faces, dense weights, bone heads."""
+    import torch
+
+    model = _anny_model(anny_data_dir)
+    with torch.no_grad():
+        out = model(phenotype_kwargs={k: float(v) for k, v in phenotype.items()}, return_bone_ends=True)
+    vertices = out["vertices"][0].numpy().astype(float)
+    faces = model.get_triangular_faces().numpy().astype(np.int64)
+    indices = model.vertex_bone_indices.numpy()
+    values = model.vertex_bone_weights.numpy()
+    weights = np.zeros((len(vertices), model.bone_count))
+    rows = np.repeat(np.arange(len(vertices)), indices.shape[1])
+    np.add.at(weights, (rows, indices.ravel()), values.ravel())
+    return dict(vertices=vertices, faces=_outer_shell(vertices, faces), weights=weights,
+                joints=out["bone_heads"][0].numpy().astype(float),
+                names=np.array(list(model.bone_labels)))
+
+
+def _outer_shell(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Faces of the largest connected shell.
+
+    Anny's mesh also holds the eyeballs and the tongue as separate closed shells inside the
+    head; their volume is already enclosed by the skin, so keeping them would count it twice
+    (about 0.06 kg).
+    """
+    import trimesh
+
+    mesh = trimesh.Trimesh(vertices, faces, process=False)
+    labels = trimesh.graph.connected_component_labels(mesh.face_adjacency, node_count=len(faces))
+    largest = np.bincount(labels).argmax()
+    return faces[labels == largest]
+
+
+def anny_body_mesh(phenotype: Mapping[str, float] | None = None, cache_dir: str | Path | None = None,
+                   anny_data_dir: str | Path | None = None) -> BodyMesh:
+    """The Anny ``cmu_mb`` body of ``phenotype`` at rest, cached under ``cache_dir``.
+
+    Parameters
+    ----------
+    phenotype : mapping of anny phenotype names to values in [0, 1]; missing ones take
+        :data:`DEFAULT_PHENOTYPE`
+    cache_dir : directory for the per-phenotype ``.npz`` cache (None: no cache)
+    anny_data_dir : anny's own model-data cache (None: anny's default)
+
+    Returns
+    -------
+    BodyMesh, Z up, metres, pelvis at the origin, A-pose, facing -Y
+    """
+    full = dict(DEFAULT_PHENOTYPE)
+    for key, value in (phenotype or {}).items():
+        if key not in DEFAULT_PHENOTYPE:
+            raise BodyModelError(f"unknown anny phenotype {key!r} (known: {sorted(DEFAULT_PHENOTYPE)})")
+        if not 0.0 <= float(value) <= 1.0:
+            raise BodyModelError(f"anny phenotype {key}={value} is outside [0, 1]")
+        full[key] = float(value)
+    key = json.dumps(dict(v=_CACHE_VERSION, rig=ANNY_RIG, topology=ANNY_TOPOLOGY,
+                          phenotype={k: round(v, 9) for k, v in sorted(full.items())}))
+    path = None
+    if cache_dir is not None:
+        path = Path(cache_dir) / f"anny_{hashlib.sha256(key.encode()).hexdigest()[:20]}.npz"
+    if path is not None and path.is_file():
+        data = dict(np.load(path, allow_pickle=False))
+    else:
+        data = _evaluate(full, None if anny_data_dir is None else str(anny_data_dir))
+        if path is not None:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            tmp = path.with_suffix(".tmp.npz")
+            np.savez_compressed(tmp, **data)
+            tmp.replace(path)
+    return BodyMesh(vertices=data["vertices"], faces=data["faces"], weights=data["weights"],
+                    segment_names=tuple(str(n) for n in data["names"]), joints=data["joints"],
+                    source=f"anny {ANNY_RIG} {full}")
+
+
+def skeleton_hip_height(skeleton: Skeleton, hips: tuple[str, str] = ("LeftUpLeg", "RightUpLeg")) -> float:
+    """Height of the hip joints above the lowest joint or End Site of the rest pose, m."""
+    identity = np.tile([0.0, 0.0, 0.0, 1.0], (1, skeleton.n_joints, 1))
+    positions, orientations = forward_kinematics(skeleton, np.zeros((1, 3)), identity)
+    tips = positions[0] + np.einsum("jab,jb->ja", orientations[0], skeleton.end_offsets)
+    lowest = min(positions[0, :, 2].min(), tips[:, 2].min())
+    return float(np.mean([positions[0, skeleton.index(h), 2] for h in hips]) - lowest)
+
+
+def _mesh_hip_height(mesh: BodyMesh) -> float:
+    hips = [mesh.segment_names.index(h) for h in ("LeftUpLeg", "RightUpLeg")]
+    return float(mesh.joints[hips, 2].mean() - mesh.vertices[np.unique(mesh.faces), 2].min())
+
+
+def _bisect(target: float, measure, low: float = 0.0, high: float = 1.0, iterations: int = 18) -> float:
+    """Parameter in [low, high] where the increasing function ``measure`` meets ``target``."""
+    m_low, m_high = measure(low), measure(high)
+    if not m_low <= target <= m_high:
+        raise BodyModelError(f"target {target:.4g} outside the reachable range "
+                             f"[{m_low:.4g}, {m_high:.4g}] of the anny phenotype")
+    for _ in range(iterations):
+        mid = 0.5 * (low + high)
+        if measure(mid) < target:
+            low = mid
+        else:
+            high = mid
+    return 0.5 * (low + high)
+
+
+def fit_anny_phenotype(skeleton: Skeleton | None = None, height: float | None = None,
+                       mass: float | None = None, gender: float | None = None,
+                       density: float = DEFAULT_DENSITY, cache_dir: str | Path | None = None,
+                       anny_data_dir: str | Path | None = None) -> dict[str, float]:
+    """Phenotype of a subject from its stature and mass, or from its skeleton.
+
+    Decision: with ``height`` (m) the anny height parameter is bisected until the mesh stature
+    matches it; without it, until the mesh's hip height (hip joint above the sole) matches the
+    skeleton's (:func:`skeleton_hip_height`): mocap leg lengths are reliable, whereas the CMU
+    head End Site is not the top of the head, so stature cannot be read off the skeleton. With
+    ``mass`` (kg) the anny weight parameter is then bisected until volume × density matches.
+    Intermediate bodies are not cached (only the final one is, by the caller).
+
+    Returns
+    -------
+    dict of anny phenotype values
+    """
+    phenotype = dict(DEFAULT_PHENOTYPE)
+    if gender is not None:
+        phenotype["gender"] = float(gender)
+
+    def mesh_of(**changes: float) -> BodyMesh:
+        return anny_body_mesh(phenotype | changes, None, anny_data_dir)
+
+    if height is not None:
+        phenotype["height"] = _bisect(height, lambda h: mesh_of(height=h).height)
+    elif skeleton is not None:
+        target = skeleton_hip_height(skeleton)
+        phenotype["height"] = _bisect(target, lambda h: _mesh_hip_height(mesh_of(height=h)))
+    if mass is not None:
+        import trimesh
+
+        def body_mass(w: float) -> float:
+            m = mesh_of(weight=w)
+            return density * trimesh.triangles.mass_properties(m.vertices[m.faces]).volume
+
+        phenotype["weight"] = _bisect(mass, body_mass)
+    return phenotype

@@ -1,0 +1,355 @@
+"""Read and write Biovision Hierarchy (BVH) motion files.
+
+BVH is the format of CMU, SFU, LAFAN1, Bandai-Namco and most open mocap corpora. A file has a
+``HIERARCHY`` (joints with ``OFFSET`` and ``CHANNELS``, ``End Site`` tips) and a ``MOTION``
+block (one line of channel values per frame). Rotation channels are intrinsic Euler angles in
+degrees, applied in the order they are listed (``Zrotation Yrotation Xrotation`` is
+R = Rz·Ry·Rx), which is SciPy's upper-case ``from_euler("ZYX", ...)``.
+
+On reading, lengths are multiplied by the corpus ``length_unit`` (m per file unit) and the
+file's up axis is turned onto +Z by one fixed world rotation C, applied as a change of basis to
+every offset and rotation (r' = C r Cᵀ), so forward kinematics of the result equals C times
+forward kinematics of the file.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from torquelimits.motion import Motion, MotionError, Skeleton
+
+#: World rotations taking a file's up axis onto +Z (Y-up: +90° about X maps y -> z).
+UP_AXIS_TO_Z = {
+    "z": np.eye(3),
+    "y": Rotation.from_euler("x", 90, degrees=True).as_matrix(),
+}
+
+_ROTATION_CHANNELS = {"Xrotation": "X", "Yrotation": "Y", "Zrotation": "Z"}
+_POSITION_CHANNELS = ("Xposition", "Yposition", "Zposition")
+
+
+class BVHError(MotionError):
+    """A BVH file that cannot be read; the message names the file and the problem."""
+
+
+@dataclass
+class _Joint:
+    name: str
+    parent: int
+    offset: np.ndarray
+    channels: list[str]
+    end_offset: np.ndarray | None = None
+
+
+def _up_rotation(up_axis: str, path: Path | str) -> np.ndarray:
+    try:
+        return UP_AXIS_TO_Z[up_axis.lower()]
+    except KeyError:
+        raise BVHError(f"{path}: up axis {up_axis!r} is not one of {sorted(UP_AXIS_TO_Z)}") from None
+
+
+def _parse_hierarchy(tokens: list[str], path: Path) -> tuple[list[_Joint], int]:
+    """Parse the HIERARCHY block; return the joints and the index of the token after it."""
+    joints: list[_Joint] = []
+    stack: list[int] = []  # open joints; -2 marks an End Site
+    i = 0
+
+    def expect(word: str) -> None:
+        nonlocal i
+        if i >= len(tokens) or tokens[i] != word:
+            found = tokens[i] if i < len(tokens) else "end of file"
+            raise BVHError(f"{path}: broken hierarchy: expected {word!r}, found {found!r}")
+        i += 1
+
+    def read_floats(n: int) -> np.ndarray:
+        nonlocal i
+        try:
+            values = np.array([float(t) for t in tokens[i:i + n]])
+        except ValueError:
+            raise BVHError(f"{path}: broken hierarchy: non-numeric value near {tokens[i:i + n]}") from None
+        if len(values) != n:
+            raise BVHError(f"{path}: broken hierarchy: file ends inside an OFFSET")
+        i += n
+        return values
+
+    expect("HIERARCHY")
+    while i < len(tokens):
+        word = tokens[i]
+        if word in ("ROOT", "JOINT"):
+            if (word == "ROOT") != (not stack):
+                raise BVHError(f"{path}: broken hierarchy: {word} at the wrong level")
+            if word == "ROOT" and joints:
+                raise BVHError(f"{path}: more than one ROOT; only single-skeleton files are supported")
+            name = tokens[i + 1] if i + 1 < len(tokens) else ""
+            i += 2
+            expect("{")
+            expect("OFFSET")
+            offset = read_floats(3)
+            expect("CHANNELS")
+            try:
+                n_channels = int(tokens[i])
+            except (ValueError, IndexError):
+                raise BVHError(f"{path}: broken hierarchy: bad channel count for joint {name!r}") from None
+            channels = tokens[i + 1:i + 1 + n_channels]
+            i += 1 + n_channels
+            unknown = [c for c in channels if c not in _ROTATION_CHANNELS and c not in _POSITION_CHANNELS]
+            if unknown or len(channels) != n_channels:
+                raise BVHError(f"{path}: joint {name!r} has unknown or missing channels {unknown or channels}")
+            joints.append(_Joint(name, stack[-1] if stack else -1, offset, list(channels)))
+            stack.append(len(joints) - 1)
+        elif word == "End":
+            if not stack or stack[-1] < 0:
+                raise BVHError(f"{path}: broken hierarchy: End Site outside a joint")
+            i += 2  # "End Site"
+            expect("{")
+            expect("OFFSET")
+            joints[stack[-1]].end_offset = read_floats(3)
+            expect("}")
+        elif word == "}":
+            if not stack:
+                raise BVHError(f"{path}: broken hierarchy: unmatched '}}'")
+            stack.pop()
+            i += 1
+        elif word == "MOTION":
+            break
+        else:
+            raise BVHError(f"{path}: broken hierarchy: unexpected {word!r}")
+    if stack:
+        raise BVHError(f"{path}: broken hierarchy: {len(stack)} unclosed joint block(s) before MOTION")
+    if not joints:
+        raise BVHError(f"{path}: no ROOT joint")
+    return joints, i
+
+
+def _parse_motion(tokens: list[str], i: int, n_channels: int, path: Path) -> tuple[np.ndarray, float]:
+    if i >= len(tokens) or tokens[i] != "MOTION":
+        raise BVHError(f"{path}: no MOTION block (truncated file?)")
+    try:
+        assert tokens[i + 1] == "Frames:"
+        n_frames = int(tokens[i + 2])
+        assert tokens[i + 3] == "Frame" and tokens[i + 4] == "Time:"
+        frame_time = float(tokens[i + 5])
+    except (AssertionError, IndexError, ValueError):
+        raise BVHError(f"{path}: malformed MOTION header (expected 'Frames: N' and 'Frame Time: dt')") from None
+    values = tokens[i + 6:]
+    if len(values) != n_frames * n_channels:
+        if len(values) % n_channels == 0 and len(values) < n_frames * n_channels:
+            raise BVHError(f"{path}: truncated: header says {n_frames} frames, file has {len(values) // n_channels}")
+        raise BVHError(f"{path}: wrong channel count: {len(values)} values for {n_frames} frames of "
+                       f"{n_channels} channels")
+    try:
+        data = np.array(values, dtype=float).reshape(n_frames, n_channels)
+    except ValueError:
+        raise BVHError(f"{path}: non-numeric values in the MOTION block") from None
+    return data, frame_time
+
+
+def detect_reference_frame(rotations: np.ndarray, root_position: np.ndarray) -> bool:
+    """Whether frame 0 is a reference pose rather than part of the motion.
+
+    Some conversions (CMU among them) prepend a T-pose. Such a frame jumps far outside the
+    motion's own frame-to-frame change: we call frame 0 a reference pose when its change to
+    frame 1 exceeds 5× the 99th percentile of the remaining frame-to-frame changes and 0.1 rad
+    (joint rotation) or 0.05 m (root translation), whichever measure jumps.
+
+    Parameters
+    ----------
+    rotations : (T, J, 4) local quaternions (x, y, z, w)
+    root_position : (T, 3) m
+    """
+    if rotations.shape[0] < 4:
+        return False
+    q = rotations
+    dots = np.abs(np.sum(q[1:] * q[:-1], axis=-1)).clip(0.0, 1.0)
+    angle_step = (2.0 * np.arccos(dots)).max(axis=1)  # (T-1,) rad
+    root_step = np.linalg.norm(np.diff(root_position, axis=0), axis=1)  # (T-1,) m
+    for step, floor in ((angle_step, 0.1), (root_step, 0.05)):
+        typical = np.percentile(step[1:], 99)
+        if step[0] > max(5.0 * typical, floor):
+            return True
+    return False
+
+
+def read_bvh(
+    path: str | Path,
+    length_unit: float = 1.0,
+    up_axis: str = "y",
+    drop_first_frame: bool | str = "auto",
+    frame_rate: float | None = None,
+    clip_id: str | None = None,
+    subject: str | None = None,
+) -> Motion:
+    """Read a BVH file into a :class:`~torquelimits.motion.Motion` (Z up, metres).
+
+    Parameters
+    ----------
+    path : path of the ``.bvh`` file
+    length_unit : float
+        Metres per file length unit (CMU's common conversion: 0.0254 / 0.45 = 0.056444).
+    up_axis : {"y", "z"}
+        The file's vertical axis.
+    drop_first_frame : bool or "auto"
+        Drop frame 0 (a reference pose); "auto" decides with :func:`detect_reference_frame`.
+    frame_rate : float, optional
+        Overrides the file's ``Frame Time`` (Hz).
+    clip_id, subject : str, optional
+        Default to the file stem and to the part of the stem before the first ``_``.
+
+    Raises
+    ------
+    BVHError
+        When the file is missing, truncated, or has a broken hierarchy or channel count.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise BVHError(f"{path}: file not found")
+    try:
+        text = path.read_text(encoding="utf-8", errors="replace")
+    except OSError as exc:
+        raise BVHError(f"{path}: cannot read: {exc}") from None
+    tokens = text.split()
+    if not tokens:
+        raise BVHError(f"{path}: empty file")
+    joints, i = _parse_hierarchy(tokens, path)
+    n_channels = sum(len(j.channels) for j in joints)
+    data, frame_time = _parse_motion(tokens, i, n_channels, path)
+    if frame_rate is None:
+        if not np.isfinite(frame_time) or frame_time <= 0:
+            raise BVHError(f"{path}: frame time {frame_time} s is not positive")
+        frame_rate = 1.0 / frame_time
+        # "Frame Time: .0083333" means 120 Hz: snap rates within 0.01 % of an integer.
+        if abs(frame_rate - round(frame_rate)) < 1e-4 * frame_rate:
+            frame_rate = float(round(frame_rate))
+
+    up = _up_rotation(up_axis, path)
+    n_frames, n_joints = data.shape[0], len(joints)
+    offsets = np.array([j.offset for j in joints]) * length_unit
+    root_position = np.tile(offsets[0], (n_frames, 1))
+    local = np.tile(np.eye(3), (n_frames, n_joints, 1, 1))
+    column = 0
+    for k, joint in enumerate(joints):
+        cols = {name: column + n for n, name in enumerate(joint.channels)}
+        column += len(joint.channels)
+        if any(c in cols for c in _POSITION_CHANNELS):
+            missing = 0.0 if k == 0 else joint.offset  # the root's channels add to its offset
+            position = np.stack([data[:, cols[c]] if c in cols else np.full(n_frames, np.broadcast_to(missing, 3)[a])
+                                 for a, c in enumerate(_POSITION_CHANNELS)], axis=1) * length_unit
+            if k == 0:
+                root_position = position + offsets[0]
+            elif np.ptp(position, axis=0).max() > 1e-9 * max(1.0, np.abs(position).max()):
+                raise BVHError(f"{path}: joint {joint.name!r} has translating position channels; "
+                               "only the root may translate")
+            else:
+                offsets[k] = position[0]  # a constant position channel replaces the offset
+        order = "".join(_ROTATION_CHANNELS[c] for c in joint.channels if c in _ROTATION_CHANNELS)
+        if order:
+            angles = np.stack([data[:, cols[c]] for c in joint.channels if c in _ROTATION_CHANNELS], axis=1)
+            local[:, k] = Rotation.from_euler(order, angles, degrees=True).as_matrix()
+    if not np.isfinite(data).all():
+        raise BVHError(f"{path}: MOTION block contains NaN or infinite values")
+
+    offsets[0] = 0.0  # folded into root_position
+    # Change of basis onto Z up: offsets and positions rotate, rotations are conjugated.
+    offsets = offsets @ up.T
+    root_position = root_position @ up.T
+    local = up @ local @ up.T
+    rotations = Rotation.from_matrix(local.reshape(-1, 3, 3)).as_quat().reshape(n_frames, n_joints, 4)
+    end_offsets = np.array([(j.end_offset if j.end_offset is not None else np.zeros(3)) for j in joints])
+    end_offsets = end_offsets * length_unit @ up.T
+
+    drop = detect_reference_frame(rotations, root_position) if drop_first_frame == "auto" else bool(drop_first_frame)
+    if drop:
+        rotations, root_position = rotations[1:], root_position[1:]
+    skeleton = Skeleton(tuple(j.name for j in joints), np.array([j.parent for j in joints]), offsets, end_offsets)
+    stem = path.stem
+    return Motion(
+        skeleton=skeleton,
+        root_position=root_position,
+        rotations=rotations,
+        frame_rate=float(frame_rate),
+        clip_id=clip_id if clip_id is not None else stem,
+        subject=subject if subject is not None else stem.split("_")[0],
+        source=str(path),
+        meta={"dropped_reference_frame": drop},
+    )
+
+
+def write_bvh(
+    motion: Motion,
+    path: str | Path,
+    length_unit: float = 1.0,
+    up_axis: str = "y",
+    channel_order: str = "ZYX",
+    decimals: int = 10,
+) -> None:
+    """Write a motion as BVH: root with 6 channels, every other joint 3 rotation channels.
+
+    Parameters
+    ----------
+    motion : Motion in the internal convention (Z up, metres)
+    path : output file
+    length_unit : float
+        Metres per file unit (the file's lengths are metres / length_unit).
+    up_axis : {"y", "z"}
+    channel_order : str
+        Euler order of the rotation channels, e.g. "ZYX" (CMU) or "XYZ".
+    decimals : int
+        Digits after the decimal point; 10 keeps a round trip within 1e-9 m.
+    """
+    if sorted(channel_order.upper()) != ["X", "Y", "Z"]:
+        raise ValueError(f"channel order {channel_order!r} is not a permutation of XYZ")
+    order = channel_order.upper()
+    up = _up_rotation(up_axis, path)
+    skeleton = motion.skeleton
+    offsets = skeleton.offsets @ up / length_unit  # inverse change of basis: v_file = Cᵀ v
+    end_offsets = skeleton.end_offsets @ up / length_unit
+    fmt = f"{{:.{decimals}f}}"
+    rot_channels = " ".join(f"{a}rotation" for a in order)
+
+    lines = ["HIERARCHY"]
+    depth_of = {}
+
+    def write_joint(j: int, depth: int) -> None:
+        pad = "\t" * depth
+        depth_of[j] = depth
+        kind = "ROOT" if j == 0 else "JOINT"
+        lines.append(f"{pad}{kind} {skeleton.names[j]}")
+        lines.append(f"{pad}{{")
+        lines.append(f"{pad}\tOFFSET " + " ".join(fmt.format(v) for v in offsets[j]))
+        if j == 0:
+            lines.append(f"{pad}\tCHANNELS 6 Xposition Yposition Zposition {rot_channels}")
+        else:
+            lines.append(f"{pad}\tCHANNELS 3 {rot_channels}")
+        children = skeleton.children(j)
+        for c in children:
+            write_joint(c, depth + 1)
+        if not children:
+            lines.append(f"{pad}\tEnd Site")
+            lines.append(f"{pad}\t{{")
+            lines.append(f"{pad}\t\tOFFSET " + " ".join(fmt.format(v) for v in end_offsets[j]))
+            lines.append(f"{pad}\t}}")
+        lines.append(f"{pad}}}")
+
+    write_joint(0, 0)
+    order_in_file = [j for j in depth_of]  # depth-first order of the channels
+    n_frames, n_joints = motion.n_frames, skeleton.n_joints
+    local = Rotation.from_quat(motion.rotations.reshape(-1, 4)).as_matrix().reshape(n_frames, n_joints, 3, 3)
+    local_file = up.T @ local @ up
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)  # gimbal lock: angles still give the same rotation
+        euler = Rotation.from_matrix(local_file.reshape(-1, 3, 3)).as_euler(order, degrees=True)
+    euler = euler.reshape(n_frames, n_joints, 3)
+    root_file = (motion.root_position - skeleton.offsets[0]) @ up / length_unit
+    columns = [root_file] + [euler[:, j] for j in order_in_file]
+    table = np.concatenate(columns, axis=1)
+    lines.append("MOTION")
+    lines.append(f"Frames: {n_frames}")
+    lines.append(f"Frame Time: {1.0 / motion.frame_rate:.10f}")
+    row_fmt = " ".join([fmt] * table.shape[1])
+    lines.extend(row_fmt.format(*row) for row in table)
+    Path(path).write_text("\n".join(lines) + "\n", encoding="utf-8")

@@ -1,0 +1,289 @@
+"""Ground contacts: ground height, contact detection, friction pyramids, contact Jacobian.
+
+World frame is Z up (see ``docs/conventions.md``); the ground is the plane ``z = h`` with
+outward normal ``n = +Z``, where ``h`` is estimated per clip because corpora are not all
+calibrated to ``z = 0``.
+
+Friction model (issue 4): each contact ``c`` has a pyramid basis
+``B_c = [n, d_1, ..., d_k]`` (3, 1 + k) and coefficients ``lambda_c >= 0`` with
+``sum_i lambda_{c,i} <= mu * lambda_{c,0}``, so that ``f_c = B_c lambda_c``. The tangential
+directions are ``d_i = (cos(2 pi i / k), sin(2 pi i / k), 0)``, ``i = 0..k-1``; for ``k = 4``
+this is exactly the issue's ``[n, t1, t2, -t1, -t2]`` with ``t1 = +X`` and ``t2 = +Y``. The
+admissible forces then form the cone over the regular k-gon inscribed in the friction circle
+of radius ``mu * f_n`` (for k = 4: ``|f_x| + |f_y| <= mu f_z``), i.e. a conservative
+(inner) approximation of Coulomb's cone.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = [
+    "DEFAULT_GROUND_PERCENTILE",
+    "DEFAULT_HEIGHT_TOL",
+    "DEFAULT_SPEED_TOL",
+    "PyramidBasis",
+    "estimate_ground_height",
+    "detect_contacts",
+    "pyramid_basis",
+    "contact_jacobian",
+]
+
+#: Percentile of the per-frame lowest candidate point used as the ground height (see
+#: :func:`estimate_ground_height`).
+DEFAULT_GROUND_PERCENTILE: float = 5.0
+#: Height above the estimated ground (m) below which a point may be in contact.
+DEFAULT_HEIGHT_TOL: float = 0.04
+#: Speed (m/s) below which a point near the ground is taken to be in contact.
+DEFAULT_SPEED_TOL: float = 0.5
+
+
+def estimate_ground_height(
+    point_heights: NDArray[np.float64],
+    percentile: float = DEFAULT_GROUND_PERCENTILE,
+) -> float:
+    """Estimate one clip's ground height from the heights of its candidate contact points.
+
+    The estimate is the ``percentile``-th percentile over frames of the lowest candidate
+    point in each frame. Why: in locomotion and most everyday motion some foot point rests
+    on the ground in the large majority of frames (walking always has a stance foot), so
+    the per-frame minimum sits at ground level plus noise most of the time and only rises
+    during flight phases (jumps, runs). A low percentile rather than the minimum rejects
+    the few frames in which marker glitches or mesh interpenetration push a point far below
+    the floor, while staying at ground level as long as at least ``percentile`` % of the
+    frames have a point on the ground (true for jumps and runs, whose flight phases are
+    well under half of the clip). The bias towards low values (about 1.6 noise standard
+    deviations at 5 %) is a few millimetres for optical mocap, well inside the contact
+    height tolerance.
+
+    Parameters
+    ----------
+    point_heights : ndarray, shape (T, P)
+        World Z coordinate (m) of each of the P candidate contact points in each of the
+        T frames of one clip.
+    percentile : float, default 5.0
+        Percentile in [0, 100] of the per-frame minimum height.
+
+    Returns
+    -------
+    float
+        Ground height (m) in world Z.
+
+    Raises
+    ------
+    ValueError
+        If the array is not 2-D with at least one frame and one point, contains a
+        non-finite value, or ``percentile`` is outside [0, 100].
+    """
+    heights = np.asarray(point_heights, dtype=np.float64)
+    if heights.ndim != 2 or heights.shape[0] < 1 or heights.shape[1] < 1:
+        raise ValueError(
+            f"point_heights must have shape (T, P) with T, P >= 1, got {heights.shape}"
+        )
+    if not np.all(np.isfinite(heights)):
+        bad_frames = np.flatnonzero(~np.all(np.isfinite(heights), axis=1))
+        raise ValueError(
+            f"point_heights has non-finite values in {bad_frames.size} frame(s), "
+            f"first at frame {bad_frames[0]}"
+        )
+    if not 0.0 <= percentile <= 100.0:
+        raise ValueError(f"percentile must lie in [0, 100], got {percentile}")
+    lowest_per_frame = heights.min(axis=1)
+    return float(np.percentile(lowest_per_frame, percentile))
+
+
+def detect_contacts(
+    points_world: NDArray[np.float64],
+    point_velocity: NDArray[np.float64],
+    ground_height: float,
+    height_tol: float = DEFAULT_HEIGHT_TOL,
+    speed_tol: float = DEFAULT_SPEED_TOL,
+) -> NDArray[np.bool_]:
+    """Flag candidate points that touch the ground: low and (nearly) still.
+
+    A point is in contact when ``z - ground_height <= height_tol`` (points below the
+    ground count as in contact) and its 3-D speed is ``<= speed_tol``.
+
+    Default thresholds and why:
+
+    * ``speed_tol = 0.5 m/s``: the heel/toe marker-velocity threshold of Ghoussayni et al.
+      (2004, Gait & Posture 20:266, "Assessment and validation of a simple automated method
+      for the detection of gait events and intervals"), later reused with 3-D heel
+      and toe speeds in gait-event detection. Swing
+      foot points move at 1-5 m/s, stance points near 0, so the threshold separates them
+      with margin even on low-pass filtered data.
+    * ``height_tol = 0.04 m``: a few cm, as is usual for mocap contact labelling; it has to
+      absorb the offset between the body mesh sole and the captured skeleton (~1-2 cm),
+      marker noise and the bias of :func:`estimate_ground_height`. Height alone cannot
+      reject swing (minimum toe clearance in gait is ~1-2 cm), the speed test does that;
+      the height test rejects still but lifted feet and hands.
+
+    Parameters
+    ----------
+    points_world : ndarray, shape (T, P, 3)
+        World positions (m) of P candidate points in T frames.
+    point_velocity : ndarray, shape (T, P, 3)
+        World linear velocities (m/s) of the same points.
+    ground_height : float
+        Ground plane height (m), e.g. from :func:`estimate_ground_height`.
+    height_tol : float, default 0.04
+        Maximum height (m) above the ground for contact; must be >= 0.
+    speed_tol : float, default 0.5
+        Maximum speed (m/s) for contact; must be >= 0.
+
+    Returns
+    -------
+    ndarray of bool, shape (T, P)
+        True where the point is in contact.
+
+    Raises
+    ------
+    ValueError
+        On mismatched shapes, non-finite values or negative tolerances.
+    """
+    points = np.asarray(points_world, dtype=np.float64)
+    velocity = np.asarray(point_velocity, dtype=np.float64)
+    if points.ndim != 3 or points.shape[2] != 3:
+        raise ValueError(f"points_world must have shape (T, P, 3), got {points.shape}")
+    if velocity.shape != points.shape:
+        raise ValueError(
+            f"point_velocity shape {velocity.shape} != points_world shape {points.shape}"
+        )
+    for name, array in (("points_world", points), ("point_velocity", velocity)):
+        if not np.all(np.isfinite(array)):
+            bad = np.flatnonzero(~np.all(np.isfinite(array), axis=(1, 2)))
+            raise ValueError(
+                f"{name} has non-finite values in {bad.size} frame(s), first at frame {bad[0]}"
+            )
+    if not np.isfinite(ground_height):
+        raise ValueError(f"ground_height must be finite, got {ground_height}")
+    if not (height_tol >= 0.0 and speed_tol >= 0.0):
+        raise ValueError(
+            f"height_tol and speed_tol must be >= 0, got {height_tol}, {speed_tol}"
+        )
+    near_ground = points[..., 2] - ground_height <= height_tol
+    # Compare squared speeds: same decision, no square root over every point.
+    slow = np.einsum("tpi,tpi->tp", velocity, velocity) <= speed_tol * speed_tol
+    return near_ground & slow
+
+
+class PyramidBasis(NamedTuple):
+    """Friction pyramid of one contact in world axes.
+
+    Attributes
+    ----------
+    directions : ndarray, shape (3, 1 + sides)
+        Columns ``[n, d_1, ..., d_sides]``: unit normal (+Z) then unit tangential
+        directions; ``f = directions @ lam``.
+    friction_row : ndarray, shape (1 + sides,)
+        ``[mu, -1, ..., -1]``: the friction constraint is ``friction_row @ lam >= 0``,
+        together with ``lam >= 0``.
+    mu : float
+        Friction coefficient.
+    """
+
+    directions: NDArray[np.float64]
+    friction_row: NDArray[np.float64]
+    mu: float
+
+
+def pyramid_basis(mu: float = 1.0, sides: int = 4) -> PyramidBasis:
+    """Friction pyramid basis ``B = [n, d_1, ..., d_sides]`` for a ground with normal +Z.
+
+    ``d_i = (cos(2 pi (i-1) / sides), sin(2 pi (i-1) / sides), 0)``; for ``sides = 4``
+    this is ``[n, t1, t2, -t1, -t2]`` with ``t1 = +X``, ``t2 = +Y`` (issue 4). Forces
+    ``f = B lam`` with ``lam >= 0`` and ``sum(lam[1:]) <= mu lam[0]`` fill the cone over the
+    regular polygon inscribed in the Coulomb friction circle.
+
+    Parameters
+    ----------
+    mu : float, default 1.0
+        Coulomb friction coefficient (dimensionless), >= 0.
+    sides : int, default 4
+        Number of tangential directions (pyramid sides), >= 3 (fewer cannot span the
+        tangent plane with non-negative coefficients).
+
+    Returns
+    -------
+    PyramidBasis
+        ``directions`` (3, 1 + sides) and ``friction_row`` (1 + sides,).
+
+    Raises
+    ------
+    ValueError
+        If ``mu`` is negative or not finite, or ``sides`` < 3.
+    """
+    if not (np.isfinite(mu) and mu >= 0.0):
+        raise ValueError(f"friction coefficient mu must be finite and >= 0, got {mu}")
+    if int(sides) != sides or sides < 3:
+        raise ValueError(f"pyramid sides must be an integer >= 3, got {sides}")
+    sides = int(sides)
+    angles = 2.0 * np.pi * np.arange(sides) / sides
+    directions = np.zeros((3, 1 + sides))
+    directions[2, 0] = 1.0
+    directions[0, 1:] = np.cos(angles)
+    directions[1, 1:] = np.sin(angles)
+    # Exact zeros/ones for the axis-aligned directions (cos(pi/2) is 6e-17, not 0).
+    directions[np.abs(directions) < 1e-15] = 0.0
+    friction_row = np.full(1 + sides, -1.0)
+    friction_row[0] = mu
+    return PyramidBasis(directions=directions, friction_row=friction_row, mu=float(mu))
+
+
+def contact_jacobian(
+    contact_points: NDArray[np.float64],
+    root_position: NDArray[np.float64],
+    basis: PyramidBasis | NDArray[np.float64],
+) -> NDArray[np.float64]:
+    """Map stacked pyramid coefficients to the wrench they exert about the root.
+
+    A ground force ``f`` at world point ``p`` contributes ``(f, (p - p_root) x f)`` to the
+    root wrench (force, moment about the root joint origin, world axes), the same
+    convention as RNEA's ``root_wrench``. With ``f_c = B lam_c``:
+    ``G[:, :, c K:(c+1) K] = [B; [r_c]_x B]``, ``r_c = p_c - p_root``, ``K = 1 + sides``.
+
+    Parameters
+    ----------
+    contact_points : ndarray, shape (T, C, 3)
+        World positions (m) of C contact points per frame.
+    root_position : ndarray, shape (T, 3)
+        World position (m) of the root joint origin.
+    basis : PyramidBasis or ndarray of shape (3, K)
+        Pyramid directions, from :func:`pyramid_basis`.
+
+    Returns
+    -------
+    ndarray, shape (T, 6, K * C)
+        Contact Jacobian G; columns are contact-major (contact c owns ``c K .. c K + K - 1``).
+        Force rows in N per unit lam, moment rows in N·m per unit lam.
+
+    Raises
+    ------
+    ValueError
+        On mismatched shapes.
+    """
+    directions = np.asarray(
+        basis.directions if isinstance(basis, PyramidBasis) else basis, dtype=np.float64
+    )
+    points = np.asarray(contact_points, dtype=np.float64)
+    root = np.asarray(root_position, dtype=np.float64)
+    if directions.ndim != 2 or directions.shape[0] != 3:
+        raise ValueError(f"basis directions must have shape (3, K), got {directions.shape}")
+    if points.ndim != 3 or points.shape[2] != 3:
+        raise ValueError(f"contact_points must have shape (T, C, 3), got {points.shape}")
+    if root.shape != (points.shape[0], 3):
+        raise ValueError(
+            f"root_position must have shape ({points.shape[0]}, 3), got {root.shape}"
+        )
+    n_frames, n_contacts = points.shape[:2]
+    n_coeffs = directions.shape[1]
+    arms = points - root[:, None, :]  # (T, C, 3)
+    forces = np.broadcast_to(directions.T, (n_frames, n_contacts, n_coeffs, 3))
+    moments = np.cross(arms[:, :, None, :], forces)  # (T, C, K, 3)
+    wrench_columns = np.concatenate([forces, moments], axis=-1)  # (T, C, K, 6)
+    return np.ascontiguousarray(
+        wrench_columns.reshape(n_frames, n_contacts * n_coeffs, 6).transpose(0, 2, 1)
+    )

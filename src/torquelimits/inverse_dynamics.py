@@ -1,0 +1,293 @@
+"""The dynamics stage for one clip: kinematics, contacts, contact QP, joint torques.
+
+This module only ties the pieces together, in the order of the paper's Section 4:
+
+1. :func:`~torquelimits.kinematics.joint_kinematics`: zero-phase low-pass, SO(3) differences;
+2. contact candidates of the body model moved by forward kinematics, the clip's ground
+   height (:func:`~torquelimits.contacts.estimate_ground_height`) and the contact flags
+   (:func:`~torquelimits.contacts.detect_contacts`);
+3. :func:`~torquelimits.rnea.rnea` without contacts: the root wrench ``M[0:6,:] q̈ + C[0:6]``
+   that the ground must supply;
+4. :func:`~torquelimits.contact_qp.solve_contact_forces`: friction-pyramid forces per frame;
+5. the joint torques with those forces applied, ``Q = (M q̈ + C) − Jᵀ f``
+   (:func:`~torquelimits.rnea.external_generalized_forces` gives ``Jᵀ f``), and the root
+   residual the contacts could not supply.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from torquelimits.body import BodyModel
+from torquelimits.contact_qp import DEFAULT_FORCE_TOL, DEFAULT_INFEASIBLE_RTOL, solve_contact_forces
+from torquelimits.contacts import (DEFAULT_GROUND_PERCENTILE, DEFAULT_HEIGHT_TOL, DEFAULT_SPEED_TOL, detect_contacts,
+                                   estimate_ground_height)
+from torquelimits.kinematics import DEFAULT_CUTOFF_HZ, DEFAULT_FILTER_ORDER, Kinematics, joint_kinematics, quaternion_log
+from torquelimits.motion import Motion, MotionError, forward_kinematics
+from torquelimits.rnea import external_generalized_forces, rnea
+
+#: Feet the stage requires: a clip whose skeleton has none of them cannot stand on the ground.
+FOOT_SEGMENTS = ("LeftFoot", "RightFoot", "LeftToeBase", "RightToeBase")
+
+
+@dataclass(frozen=True)
+class DynamicsSettings:
+    """Settings of the dynamics stage (config sections ``dynamics``, ``contacts``, ``qp``)."""
+
+    cutoff_hz: float | None = DEFAULT_CUTOFF_HZ
+    filter_order: int = DEFAULT_FILTER_ORDER
+    gravity: float = 9.81
+    height_tol: float = DEFAULT_HEIGHT_TOL
+    speed_tol: float = DEFAULT_SPEED_TOL
+    ground_percentile: float = DEFAULT_GROUND_PERCENTILE
+    mu: float = 1.0
+    sides: int = 4
+    eps: float = 1e-4
+    solver: str = "daqp"
+    solver_options: dict[str, Any] = field(default_factory=dict)
+    batch: int = 1024
+    threads: int = 2
+    force_tol: float = DEFAULT_FORCE_TOL
+    infeasible_rtol: float = DEFAULT_INFEASIBLE_RTOL
+
+    @classmethod
+    def from_config(cls, config: dict[str, Any]) -> "DynamicsSettings":
+        d, c, q = config.get("dynamics", {}), config.get("contacts", {}), config.get("qp", {})
+        defaults = cls()
+        return cls(cutoff_hz=d.get("cutoff_hz", defaults.cutoff_hz), gravity=d.get("gravity", defaults.gravity),
+                   filter_order=d.get("filter_order", defaults.filter_order),
+                   height_tol=c.get("height_tol", defaults.height_tol), speed_tol=c.get("speed_tol", defaults.speed_tol),
+                   ground_percentile=c.get("ground_percentile", defaults.ground_percentile),
+                   mu=c.get("mu", defaults.mu), sides=c.get("sides", defaults.sides), eps=q.get("eps", defaults.eps),
+                   solver=q.get("solver", defaults.solver), solver_options=dict(q.get("solver_options") or {}),
+                   batch=q.get("batch", defaults.batch), threads=q.get("threads", defaults.threads),
+                   force_tol=q.get("force_tol", defaults.force_tol),
+                   infeasible_rtol=q.get("infeasible_rtol", defaults.infeasible_rtol))
+
+
+@dataclass(frozen=True)
+class ClipDynamics:
+    """Everything the stage computes for one clip (T frames, J joints, C contact points).
+
+    Attributes
+    ----------
+    kinematics : Kinematics (filtered)
+    contact_points : (T, C, 3) m, world positions of the candidate points
+    contact_segments : (C,) int, segment index of each candidate point
+    active : (T, C) bool, contact flags
+    ground_height : float, m
+    forces : (T, C, 3) N, ground reaction force at each point (world axes)
+    status : (T,) str, QP status per frame
+    root_residual : (T, 6) N and N·m, root wrench left unexplained (force, moment)
+    joint_torques : (T, J, 3) N·m, torque the parent exerts on segment j, segment frame j
+    """
+
+    kinematics: Kinematics
+    contact_points: np.ndarray
+    contact_segments: np.ndarray
+    active: np.ndarray
+    ground_height: float
+    forces: np.ndarray
+    status: np.ndarray
+    root_residual: np.ndarray
+    joint_torques: np.ndarray
+
+
+def contact_candidates(body: BodyModel, names: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """Stack the body model's contact points: (C,) segment indices and (C, 3) local points, m."""
+    segments, points = [], []
+    for name in sorted(body.contact_points, key=names.index):
+        local = np.asarray(body.contact_points[name], dtype=float).reshape(-1, 3)
+        segments += [names.index(name)] * len(local)
+        points.append(local)
+    if not points:
+        return np.zeros(0, dtype=np.int64), np.zeros((0, 3))
+    return np.asarray(segments, dtype=np.int64), np.concatenate(points)
+
+
+def clip_dynamics(motion: Motion, body: BodyModel, settings: DynamicsSettings) -> ClipDynamics:
+    """Contact forces and joint torques for every frame of one clip.
+
+    Parameters
+    ----------
+    motion : Motion with J joints, T frames
+    body : BodyModel on the same skeleton (same joint names and order)
+    settings : DynamicsSettings
+
+    Raises
+    ------
+    MotionError
+        The skeleton and body model differ, or the skeleton has no foot segment; the
+        kinematics' own errors (too short a clip, NaN) name the frame and joint.
+    """
+    where = motion.source or motion.clip_id
+    skeleton = motion.skeleton
+    if tuple(body.names) != skeleton.names:
+        raise MotionError(f"{where}: skeleton joints differ from the body model of subject {body.subject!r}")
+    if not any(name in skeleton.names for name in FOOT_SEGMENTS):
+        raise MotionError(f"{where}: skeleton has no foot segment ({', '.join(FOOT_SEGMENTS)}); "
+                          "contacts cannot be detected")
+    try:
+        kin = joint_kinematics(motion.root_position, motion.rotations, motion.frame_rate, settings.cutoff_hz,
+                               settings.filter_order)
+    except ValueError as exc:
+        raise MotionError(f"{where}: {exc}") from None
+
+    segments, local_points = contact_candidates(body, skeleton.names)
+    positions, orientations = forward_kinematics(skeleton, kin.root_position, kin.rotations)
+    points = positions[:, segments] + np.einsum("tcab,cb->tca", orientations[:, segments], local_points)
+    velocity = np.gradient(points, 1.0 / motion.frame_rate, axis=0)
+    ground = estimate_ground_height(points[..., 2], settings.ground_percentile)
+    active = detect_contacts(points, velocity, ground, settings.height_tol, settings.speed_tol)
+
+    model = (skeleton.parents, skeleton.offsets, body.mass, body.com, body.inertia)
+    gravity = (0.0, 0.0, -settings.gravity)
+    free = rnea(*model, kin, gravity=gravity)
+    solution = solve_contact_forces(free.root_wrench, points, kin.root_position, active, mu=settings.mu,
+                                    sides=settings.sides, eps=settings.eps, solver=settings.solver,
+                                    solver_options=settings.solver_options or None, batch=settings.batch,
+                                    threads=settings.threads, force_tol=settings.force_tol,
+                                    infeasible_rtol=settings.infeasible_rtol)
+    forces = np.where(np.isfinite(solution.forces), solution.forces, 0.0)
+    # RNEA is linear in external forces: Q = (M q̈ + C) − Jᵀ f without a second full pass.
+    supplied = external_generalized_forces(skeleton.parents, skeleton.offsets, kin, forces, points, segments)
+    torques = free.joint_torques - supplied.joint_torques
+    residual = free.root_wrench - supplied.root_wrench
+    failed = solution.status == "failed"
+    torques[failed] = np.nan  # a failed frame never silently becomes a number
+    residual[failed] = np.nan
+    return ClipDynamics(kin, points, segments, active, ground, solution.forces, solution.status, residual, torques)
+
+
+def samples_table(motion: Motion, result: ClipDynamics, corpus: str) -> pd.DataFrame:
+    """The per-(frame, joint) samples of one clip in the schema of ``docs/conventions.md``.
+
+    Frames whose QP failed are left out (their torques are not numbers); the clip summary
+    counts them.
+    """
+    kin = result.kinematics
+    n_frames, n_joints = kin.n_frames, motion.skeleton.n_joints
+    keep = np.flatnonzero(result.status != "failed")
+    joints = np.arange(1, n_joints)
+    frame = np.repeat(keep, len(joints))
+    joint = np.tile(joints, len(keep))
+    rotvec = quaternion_log(kin.rotations[keep][:, joints].reshape(-1, 4))
+    omega = kin.angular_velocity[keep][:, joints].reshape(-1, 3)
+    tau = result.joint_torques[keep][:, joints].reshape(-1, 3)
+    grf = np.nansum(np.where(result.active[..., None], result.forces, 0.0), axis=1)  # (T, 3)
+    residual = result.root_residual
+    per_frame = {
+        "n_contacts": result.active.sum(axis=1).astype(np.int16),
+        "grf_x": grf[:, 0], "grf_y": grf[:, 1], "grf_z": grf[:, 2],
+        "residual_force": np.linalg.norm(residual[:, :3], axis=1),
+        "residual_moment": np.linalg.norm(residual[:, 3:], axis=1),
+        "qp_status": result.status.astype(str),
+    }
+    names = np.asarray(motion.skeleton.names, dtype=object)
+    table = pd.DataFrame({
+        "corpus": corpus, "clip": motion.clip_id, "subject": motion.subject,
+        "frame": frame.astype(np.int32), "time": frame / motion.frame_rate, "joint": names[joint],
+        "rot_x": rotvec[:, 0], "rot_y": rotvec[:, 1], "rot_z": rotvec[:, 2],
+        "omega_x": omega[:, 0], "omega_y": omega[:, 1], "omega_z": omega[:, 2],
+        "tau_x": tau[:, 0], "tau_y": tau[:, 1], "tau_z": tau[:, 2],
+    })
+    for key, values in per_frame.items():
+        table[key] = np.repeat(values[keep], len(joints))
+    return table
+
+
+def clip_summary(motion: Motion, body: BodyModel, result: ClipDynamics, corpus: str,
+                 gravity: float = 9.81) -> dict[str, Any]:
+    """One row of the per-clip summary: residual force as % of body weight, contact fraction."""
+    weight = body.total_mass * gravity
+    residual = np.linalg.norm(result.root_residual[:, :3], axis=1)
+    finite = residual[np.isfinite(residual)]
+    status = result.status
+    grf_z = np.nansum(np.where(result.active, result.forces[..., 2], 0.0), axis=1)
+    return {
+        "corpus": corpus, "clip": motion.clip_id, "subject": motion.subject, "frames": motion.n_frames,
+        "body_mass_kg": body.total_mass,
+        "residual_force_median_pct_bw": float(np.median(finite) / weight * 100) if len(finite) else np.nan,
+        "residual_force_p95_pct_bw": float(np.percentile(finite, 95) / weight * 100) if len(finite) else np.nan,
+        "contact_fraction": float(np.mean(result.active.any(axis=1))),
+        "mean_grf_z_pct_bw": float(np.mean(grf_z) / weight * 100),
+        "ground_height_m": result.ground_height,
+        **{f"frames_{s}": int(np.sum(status == s)) for s in ("ok", "no_contact", "infeasible", "failed")},
+    }
+
+
+
+def process_shard(manifest: pd.DataFrame, corpus: dict[str, Any], bodies: dict[str, BodyModel],
+                  settings: DynamicsSettings, samples_path: str, strict: bool = False,
+                  log=None) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Run the stage on every clip of a shard, streaming samples into one Parquet file.
+
+    Clips are written one at a time (a ``pyarrow.parquet.ParquetWriter``), so memory does not
+    grow with the number of clips. A clip that fails is listed in the returned rejected table
+    with its reason and the shard goes on, unless ``strict``.
+
+    Parameters
+    ----------
+    manifest : the shard's rows of the corpus manifest (clip_id, path, subject, ...)
+    corpus : the corpus config entry (format, length unit, ...)
+    bodies : body model per subject
+    settings : DynamicsSettings
+    samples_path : output Parquet file (written even when every clip is rejected)
+
+    Returns
+    -------
+    summaries : one row per processed clip (:func:`clip_summary`)
+    rejected : clip_id, path, reason
+    """
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    from torquelimits.corpus import read_clip
+
+    summaries, rejected = [], []
+    writer = None
+    try:
+        for row in manifest.sort_values("clip_id").itertuples():
+            try:
+                motion = read_clip(row.path, corpus, clip_id=row.clip_id, subject=row.subject)
+                if row.subject not in bodies:
+                    raise MotionError(f"{row.path}: no body model for subject {row.subject!r}")
+                result = clip_dynamics(motion, bodies[row.subject], settings)
+                table = pa.Table.from_pandas(samples_table(motion, result, corpus["name"]), preserve_index=False)
+            except (MotionError, ValueError) as exc:
+                if strict:
+                    raise
+                rejected.append({"clip_id": row.clip_id, "path": row.path, "reason": str(exc)})
+                if log:
+                    log(f"rejected {row.clip_id}: {exc}")
+                continue
+            if writer is None:
+                writer = pq.ParquetWriter(samples_path, table.schema)
+            writer.write_table(table)
+            summaries.append(clip_summary(motion, bodies[row.subject], result, corpus["name"], settings.gravity))
+            if log:
+                s = summaries[-1]
+                log(f"{row.clip_id}: {s['frames']} frames, residual force median "
+                    f"{s['residual_force_median_pct_bw']:.1f} % BW, contact in {100 * s['contact_fraction']:.0f} %")
+    finally:
+        if writer is not None:
+            writer.close()
+    if writer is None:
+        pq.write_table(pa.Table.from_pandas(_empty_samples(), preserve_index=False), samples_path)
+    return pd.DataFrame(summaries), pd.DataFrame(rejected, columns=["clip_id", "path", "reason"])
+
+
+SAMPLE_COLUMNS = {
+    "corpus": str, "clip": str, "subject": str, "frame": np.int32, "time": float, "joint": str,
+    **{f"{q}_{a}": float for q in ("rot", "omega", "tau") for a in "xyz"},
+    "n_contacts": np.int16, "grf_x": float, "grf_y": float, "grf_z": float,
+    "residual_force": float, "residual_moment": float, "qp_status": str,
+}
+
+
+def _empty_samples() -> pd.DataFrame:
+    return pd.DataFrame({k: pd.Series(dtype=v if v is not str else object) for k, v in SAMPLE_COLUMNS.items()})

@@ -1,0 +1,432 @@
+"""Joint coordinates for torque-limit modelling (issue 5, "Joint coordinates").
+
+Turns the per-frame ``samples`` table (docs/conventions.md) into one scalar
+(angle, velocity, torque) triple per row and modelled joint:
+
+* **hinge** joints (knees, elbows by default): the twist angle of the joint's
+  local rotation about its flexion axis (swing-twist decomposition), the time
+  derivative of that angle, and the torque component about the axis.
+* **ball** (3-DoF) joints: the magnitude of the rotation vector, of the
+  relative angular velocity and of the torque, as in Xie et al. 2023, Sec. 4.
+
+Sign convention (written into the model package): for hinges the axis is
+oriented so that flexion is positive.  Zero is the skeleton's rest pose, which
+for BVH corpora such as CMU is the T pose with straight knees and elbows; the
+straight limb is therefore zero.  Torque is positive when it acts in the
+flexion direction, so a positive torque at a positive velocity is concentric
+flexion.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Iterable, Mapping
+
+import numpy as np
+import pandas as pd
+from scipy.spatial.transform import Rotation
+
+HINGE = "hinge"
+BALL = "ball"
+JOINT_KINDS = (HINGE, BALL)
+POOLED_SIDE = "pooled"
+
+#: Default mapping: model joint -> kind and per-side skeleton joint (CMU names).
+DEFAULT_JOINTS: dict[str, dict[str, Any]] = {
+    "knee": {"kind": HINGE, "sides": {"left": "LeftLeg", "right": "RightLeg"}},
+    "elbow": {"kind": HINGE, "sides": {"left": "LeftForeArm", "right": "RightForeArm"}},
+    "hip": {"kind": BALL, "sides": {"left": "LeftUpLeg", "right": "RightUpLeg"}},
+    "shoulder": {"kind": BALL, "sides": {"left": "LeftArm", "right": "RightArm"}},
+    "ankle": {"kind": BALL, "sides": {"left": "LeftFoot", "right": "RightFoot"}},
+    "wrist": {"kind": BALL, "sides": {"left": "LeftHand", "right": "RightHand"}},
+    "spine_lower": {"kind": BALL, "sides": {"center": "LowerBack"}},
+    "spine_middle": {"kind": BALL, "sides": {"center": "Spine"}},
+    "spine_upper": {"kind": BALL, "sides": {"center": "Spine1"}},
+    "neck_lower": {"kind": BALL, "sides": {"center": "Neck"}},
+    "neck_upper": {"kind": BALL, "sides": {"center": "Neck1"}},
+}
+DEFAULT_QP_STATUS_USED = ("ok", "no_contact")
+
+ROT_COLUMNS = ("rot_x", "rot_y", "rot_z")
+OMEGA_COLUMNS = ("omega_x", "omega_y", "omega_z")
+TAU_COLUMNS = ("tau_x", "tau_y", "tau_z")
+REQUIRED_COLUMNS = ("corpus", "clip", "subject", "frame", "joint", "qp_status",
+                    *ROT_COLUMNS, *OMEGA_COLUMNS, *TAU_COLUMNS)
+
+SIGN_CONVENTION = (
+    "hinge: angle = twist of the joint's local rotation about the flexion axis "
+    "(rad), 0 = rest pose (straight limb), positive = flexion; velocity = d(angle)/dt "
+    "(rad/s), positive = flexing; torque = component about the same axis of the torque "
+    "the parent exerts on the segment (N m), positive = flexion torque. upper limit = "
+    "maximal flexion torque (>0 where the data show flexion effort), lower limit = "
+    "maximal extension torque (stored with its negative sign). ball: angle = |rotation "
+    "vector| (rad), velocity = |relative angular velocity| (rad/s), torque = |torque| "
+    "(N m); only the upper limit of the magnitude exists."
+)
+
+
+class JointCoordinateError(ValueError):
+    """Raised for malformed samples or joint configuration."""
+
+
+@dataclass(frozen=True)
+class JointSpec:
+    """One modelled joint.
+
+    Attributes
+    ----------
+    name : str
+        Model joint name (e.g. ``"knee"``).
+    kind : str
+        ``"hinge"`` or ``"ball"``.
+    sides : dict of str to str
+        Side name (``"left"``, ``"right"``, ``"center"``) -> skeleton joint name.
+    """
+
+    name: str
+    kind: str
+    sides: dict[str, str]
+
+
+def parse_joint_config(joints: Mapping[str, Mapping[str, Any]] | None = None) -> list[JointSpec]:
+    """Validate the ``limits.joints`` config mapping.
+
+    Parameters
+    ----------
+    joints : mapping, optional
+        ``{model_joint: {"kind": "hinge"|"ball", "sides": {side: skeleton_joint}}}``;
+        defaults to :data:`DEFAULT_JOINTS`.
+
+    Returns
+    -------
+    list of JointSpec
+        In the mapping's order.
+    """
+    joints = DEFAULT_JOINTS if joints is None else joints
+    specs: list[JointSpec] = []
+    seen_skeleton: dict[str, str] = {}
+    for name, entry in joints.items():
+        if not isinstance(entry, Mapping) or "kind" not in entry or "sides" not in entry:
+            raise JointCoordinateError(f"joint config {name!r}: needs 'kind' and 'sides'")
+        kind = entry["kind"]
+        if kind not in JOINT_KINDS:
+            raise JointCoordinateError(
+                f"joint config {name!r}: kind {kind!r} is not one of {JOINT_KINDS}")
+        sides = dict(entry["sides"])
+        if not sides:
+            raise JointCoordinateError(f"joint config {name!r}: 'sides' is empty")
+        for side, skel in sides.items():
+            if not isinstance(skel, str) or not skel:
+                raise JointCoordinateError(
+                    f"joint config {name!r} side {side!r}: skeleton joint must be a name")
+            if skel in seen_skeleton:
+                raise JointCoordinateError(
+                    f"skeleton joint {skel!r} is used by both {seen_skeleton[skel]!r} and {name!r}")
+            seen_skeleton[skel] = name
+        specs.append(JointSpec(str(name), kind, {str(k): v for k, v in sides.items()}))
+    return specs
+
+
+def twist_angle(rotvec: np.ndarray, axis: np.ndarray) -> np.ndarray:
+    """Twist angle of local rotations about a fixed axis (swing-twist decomposition).
+
+    The rotation quaternion q = (v, w) is split as q = swing * twist with the twist
+    about ``axis``; the twist is the normalised (w, (v.a) a), so its angle is
+    2 atan2(v.a, w), taken in (-pi, pi] by choosing the hemisphere w >= 0.
+
+    Parameters
+    ----------
+    rotvec : (N, 3) ndarray
+        Rotation vectors of the joint's local rotation, rad.
+    axis : (3,) ndarray
+        Unit twist axis in the joint's local frame (the hinge axis is invariant
+        under the hinge rotation, so parent and child frames agree on it).
+
+    Returns
+    -------
+    (N,) ndarray
+        Twist angle, rad.
+    """
+    quat = _quat_from_rotvec(rotvec)
+    vec_dot_axis = quat[:, :3] @ _unit(axis)
+    return 2.0 * np.arctan2(vec_dot_axis, quat[:, 3])
+
+
+def twist_angle_rate(rotvec: np.ndarray, omega: np.ndarray, axis: np.ndarray) -> np.ndarray:
+    """Exact time derivative of :func:`twist_angle`.
+
+    With the relative angular velocity omega expressed in the child (segment) frame,
+    dq/dt = q * (omega, 0) / 2.  Differentiating theta = 2 atan2(p, w), p = v.a, gives
+    dtheta/dt = 2 (w dp/dt - p dw/dt) / (w^2 + p^2).  For a pure hinge this equals
+    omega.a; with swing present it is the rate of the twist coordinate itself, which
+    keeps the (angle, velocity) grid self-consistent.  Where w^2 + p^2 < 1e-12 (a swing
+    of half a turn, twist undefined) the result is NaN.
+
+    Parameters
+    ----------
+    rotvec : (N, 3) ndarray
+        Rotation vectors, rad.
+    omega : (N, 3) ndarray
+        Angular velocity of the segment relative to its parent in the segment frame, rad/s.
+    axis : (3,) ndarray
+        Unit twist axis.
+
+    Returns
+    -------
+    (N,) ndarray
+        Twist angle rate, rad/s.
+    """
+    quat = _quat_from_rotvec(rotvec)
+    omega = _as_n3(omega, "omega")
+    vec, w = quat[:, :3], quat[:, 3]
+    # Hamilton product q * (omega, 0): vector part w*omega + v x omega, scalar -v.omega.
+    vec_rate = 0.5 * (w[:, None] * omega + np.cross(vec, omega))
+    w_rate = -0.5 * np.einsum("ij,ij->i", vec, omega)
+    a = _unit(axis)
+    p = vec @ a
+    p_rate = vec_rate @ a
+    denom = w * w + p * p
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rate = 2.0 * (w * p_rate - p * w_rate) / denom
+    rate[denom < 1e-12] = np.nan
+    return rate
+
+
+def principal_rotation_axis(rotvec: np.ndarray) -> np.ndarray:
+    """Principal axis of a joint's rotations across a corpus.
+
+    The eigenvector of the (uncentred) second-moment matrix sum r r^T of the rotation
+    vectors with the largest eigenvalue: for a hinge-like joint the rotation vectors
+    lie close to a line through the origin, and this is its direction.  Uncentred,
+    because the axis must pass through the rest pose (zero rotation).  The sign is
+    arbitrary here; see :func:`orient_flexion_axis`.
+
+    Parameters
+    ----------
+    rotvec : (N, 3) ndarray
+        Rotation vectors, rad (N >= 1, not all zero).
+
+    Returns
+    -------
+    (3,) ndarray
+        Unit axis.
+    """
+    rotvec = _as_n3(rotvec, "rotvec")
+    moment = rotvec.T @ rotvec
+    if not np.isfinite(moment).all() or np.trace(moment) <= 0.0:
+        raise JointCoordinateError("principal_rotation_axis: rotations are all zero or non-finite")
+    eigval, eigvec = np.linalg.eigh(moment)
+    return eigvec[:, -1] / np.linalg.norm(eigvec[:, -1])
+
+
+def orient_flexion_axis(rotvec: np.ndarray, axis: np.ndarray) -> np.ndarray:
+    """Orient a hinge axis so that flexion angles are positive.
+
+    Hinges flex far from the straight (zero) pose and extend at most a little past
+    it, so the side with the larger extreme is flexion.  Extremes are the 1st and
+    99th percentiles of the twist angle (robust to a few bad frames).
+
+    Parameters
+    ----------
+    rotvec : (N, 3) ndarray
+        Rotation vectors, rad.
+    axis : (3,) ndarray
+        Unit axis of either sign.
+
+    Returns
+    -------
+    (3,) ndarray
+        ``axis`` or ``-axis``.
+    """
+    angle = twist_angle(rotvec, axis)
+    low, high = np.percentile(angle, [1.0, 99.0])
+    return _unit(axis) if high >= -low else -_unit(axis)
+
+
+def hinge_coordinates(rotvec: np.ndarray, omega: np.ndarray, tau: np.ndarray,
+                      axis: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Flexion angle, velocity and torque about a hinge axis.
+
+    Parameters
+    ----------
+    rotvec, omega, tau : (N, 3) ndarray
+        Rotation vector (rad), relative angular velocity (rad/s) and joint torque
+        (N m), the latter two in the segment frame.
+    axis : (3,) ndarray
+        Oriented unit flexion axis.
+
+    Returns
+    -------
+    angle : (N,) ndarray, rad
+    velocity : (N,) ndarray, rad/s
+    torque : (N,) ndarray, N m
+    """
+    tau = _as_n3(tau, "tau")
+    return (twist_angle(rotvec, axis), twist_angle_rate(rotvec, omega, axis), tau @ _unit(axis))
+
+
+def ball_coordinates(rotvec: np.ndarray, omega: np.ndarray,
+                     tau: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Magnitudes of rotation, angular velocity and torque of a 3-DoF joint.
+
+    Parameters
+    ----------
+    rotvec, omega, tau : (N, 3) ndarray
+        Rotation vector (rad), relative angular velocity (rad/s), torque (N m).
+
+    Returns
+    -------
+    angle : (N,) ndarray
+        Rotation angle in [0, pi], rad (rotation vectors longer than pi are
+        wrapped to the equivalent shorter rotation).
+    velocity : (N,) ndarray, rad/s
+    torque : (N,) ndarray, N m
+    """
+    angle = Rotation.from_rotvec(_as_n3(rotvec, "rotvec")).magnitude()
+    return (angle, np.linalg.norm(_as_n3(omega, "omega"), axis=1),
+            np.linalg.norm(_as_n3(tau, "tau"), axis=1))
+
+
+def filter_samples(samples: pd.DataFrame,
+                   qp_status_used: Iterable[str] = DEFAULT_QP_STATUS_USED,
+                   ) -> tuple[pd.DataFrame, dict[str, int]]:
+    """Keep rows with a usable QP status and no NaN in the kinematic/torque columns.
+
+    Parameters
+    ----------
+    samples : DataFrame
+        Samples table (docs/conventions.md).
+    qp_status_used : iterable of str
+        Accepted ``qp_status`` values.
+
+    Returns
+    -------
+    kept : DataFrame
+    counts : dict
+        ``rows_in``, ``dropped_qp_status``, ``dropped_nan``, ``rows_kept``.
+    """
+    missing = [c for c in REQUIRED_COLUMNS if c not in samples.columns]
+    if missing:
+        raise JointCoordinateError(f"samples table lacks columns {missing}")
+    status_ok = samples["qp_status"].isin(list(qp_status_used)).to_numpy()
+    values = samples[[*ROT_COLUMNS, *OMEGA_COLUMNS, *TAU_COLUMNS]].to_numpy(dtype=float)
+    finite = np.isfinite(values).all(axis=1)
+    kept = samples[status_ok & finite]
+    counts = {"rows_in": int(len(samples)),
+              "dropped_qp_status": int((~status_ok).sum()),
+              "dropped_nan": int((status_ok & ~finite).sum()),
+              "rows_kept": int(len(kept))}
+    return kept, counts
+
+
+def joint_coordinate_table(samples: pd.DataFrame,
+                           joints: Mapping[str, Mapping[str, Any]] | None = None,
+                           qp_status_used: Iterable[str] = DEFAULT_QP_STATUS_USED,
+                           pool_mirrored_sides: bool = False,
+                           ) -> tuple[pd.DataFrame, pd.DataFrame, dict[str, int]]:
+    """Scalar joint coordinates of every modelled joint.
+
+    Hinge axes are estimated per (corpus, skeleton joint), because each corpus has its
+    own skeleton and rest-pose convention; subjects of one corpus share joint frame
+    conventions (true for CMU BVH).  With ``pool_mirrored_sides`` the left and right
+    rows of a joint are concatenated under side ``"pooled"``: after orienting each
+    side's hinge axis to positive flexion (and for magnitudes, which are
+    mirror-invariant) the coordinates of mirrored sides are directly comparable.
+
+    Parameters
+    ----------
+    samples : DataFrame
+        Samples table, possibly from several corpora.
+    joints : mapping, optional
+        Joint config (see :func:`parse_joint_config`).
+    qp_status_used : iterable of str
+        Accepted ``qp_status`` values.
+    pool_mirrored_sides : bool
+        Pool left and right.
+
+    Returns
+    -------
+    coords : DataFrame
+        Columns ``corpus, clip, subject, frame, model_joint, side, kind,
+        skeleton_joint, angle, velocity, torque`` (rad, rad/s, N m).  Rows whose
+        twist rate is undefined are dropped (counted in ``dropped_singular``).
+    axes : DataFrame
+        Columns ``corpus, model_joint, side, skeleton_joint, axis_x, axis_y, axis_z,
+        n_samples``: the oriented hinge axes.
+    counts : dict
+        Row counts of :func:`filter_samples` plus ``dropped_singular``.
+    """
+    specs = parse_joint_config(joints)
+    kept, counts = filter_samples(samples, qp_status_used)
+    frames: list[pd.DataFrame] = []
+    axis_rows: list[dict[str, Any]] = []
+    dropped_singular = 0
+    grouped = {key: grp for key, grp in kept.groupby(["corpus", "joint"], sort=True)}
+    corpora = sorted(kept["corpus"].unique())
+    for spec in specs:
+        for side, skeleton_joint in spec.sides.items():
+            found = False
+            for corpus in corpora:
+                rows = grouped.get((corpus, skeleton_joint))
+                if rows is None or len(rows) == 0:
+                    continue
+                found = True
+                rot = rows[list(ROT_COLUMNS)].to_numpy(float)
+                omega = rows[list(OMEGA_COLUMNS)].to_numpy(float)
+                tau = rows[list(TAU_COLUMNS)].to_numpy(float)
+                if spec.kind == HINGE:
+                    try:
+                        axis = orient_flexion_axis(rot, principal_rotation_axis(rot))
+                    except JointCoordinateError as err:
+                        raise JointCoordinateError(
+                            f"corpus {corpus!r} joint {skeleton_joint!r}: {err}") from None
+                    angle, velocity, torque = hinge_coordinates(rot, omega, tau, axis)
+                    axis_rows.append({"corpus": corpus, "model_joint": spec.name, "side": side,
+                                      "skeleton_joint": skeleton_joint, "axis_x": axis[0],
+                                      "axis_y": axis[1], "axis_z": axis[2],
+                                      "n_samples": len(rows)})
+                else:
+                    angle, velocity, torque = ball_coordinates(rot, omega, tau)
+                good = np.isfinite(velocity)
+                dropped_singular += int((~good).sum())
+                frames.append(pd.DataFrame({
+                    "corpus": rows["corpus"].to_numpy()[good],
+                    "clip": rows["clip"].to_numpy()[good],
+                    "subject": rows["subject"].to_numpy()[good],
+                    "frame": rows["frame"].to_numpy()[good],
+                    "model_joint": spec.name,
+                    "side": POOLED_SIDE if (pool_mirrored_sides and len(spec.sides) > 1) else side,
+                    "kind": spec.kind,
+                    "skeleton_joint": skeleton_joint,
+                    "angle": angle[good], "velocity": velocity[good], "torque": torque[good]}))
+            if not found:
+                raise JointCoordinateError(
+                    f"joint {spec.name!r} side {side!r}: skeleton joint {skeleton_joint!r} has no "
+                    f"usable rows in the samples (corpora {corpora})")
+    counts["dropped_singular"] = dropped_singular
+    coords = pd.concat(frames, ignore_index=True)
+    axes = pd.DataFrame(axis_rows, columns=["corpus", "model_joint", "side", "skeleton_joint",
+                                            "axis_x", "axis_y", "axis_z", "n_samples"])
+    return coords, axes, counts
+
+
+def _quat_from_rotvec(rotvec: np.ndarray) -> np.ndarray:
+    """(N,3) rotation vectors -> (N,4) scalar-last quaternions with w >= 0."""
+    quat = Rotation.from_rotvec(_as_n3(rotvec, "rotvec")).as_quat()
+    quat[quat[:, 3] < 0] *= -1.0
+    return quat
+
+
+def _as_n3(values: np.ndarray, name: str) -> np.ndarray:
+    # A copy: pandas copy-on-write hands out read-only views, which SciPy rejects.
+    values = np.array(values, dtype=float)
+    if values.ndim != 2 or values.shape[1] != 3:
+        raise JointCoordinateError(f"{name} must have shape (N, 3), got {values.shape}")
+    return values
+
+
+def _unit(axis: np.ndarray) -> np.ndarray:
+    axis = np.asarray(axis, dtype=float).reshape(3)
+    norm = np.linalg.norm(axis)
+    if not np.isfinite(norm) or norm == 0.0:
+        raise JointCoordinateError(f"axis {axis} is not a finite non-zero vector")
+    return axis / norm

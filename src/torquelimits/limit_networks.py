@@ -1,0 +1,381 @@
+"""Small tanh MLPs fitted to torque-limit grids, and their ONNX export.
+
+As in Xie et al. 2023, Sec. 4: inputs (angle, velocity) are normalised to [-1, 1]
+over the grid range, the flexion (upper) limit uses 4 hidden layers of 10, the
+extension (lower) limit hidden layers of 10 then 5, tanh activations, output in N m.
+
+Decisions where the paper is silent:
+
+* the normalisation of inputs and the de-normalisation of the output (torque scaled
+  by the grid's mean and standard deviation) are layers of the exported model, so
+  the ONNX file takes raw (rad, rad/s) and returns N m;
+* training is minibatch Adam on the mean squared error of the normalised torque,
+  learning rate reduced on a validation plateau, early stopping with the best
+  validation weights kept;
+* determinism: ``torch.manual_seed``, a seeded generator for the shuffles,
+  ``torch.use_deterministic_algorithms(True)`` and one intra-op thread while training;
+* export uses the TorchScript exporter (``dynamo=False``) at opset 17: it is about
+  five times faster than the dynamo exporter for these tiny graphs and its bytes are
+  reproducible, which the package's identical-content check relies on.
+"""
+from __future__ import annotations
+
+import io
+import warnings
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from typing import Iterator, Mapping, Sequence
+
+import numpy as np
+import torch
+from torch import nn
+
+ONNX_INPUT = "angle_velocity"
+ONNX_OUTPUT = "torque"
+DEFAULT_OPSET = 17
+
+
+class LimitNetworkError(ValueError):
+    """Raised for bad training data, configuration or a failed export check."""
+
+
+@dataclass(frozen=True)
+class TrainingConfig:
+    """Training settings (config ``limits.training``).
+
+    Attributes
+    ----------
+    hidden : tuple of int
+        Hidden layer widths.
+    seed : int
+    learning_rate : float
+    batch_size : int
+    max_epochs : int
+    patience : int
+        Epochs without validation improvement before stopping.
+    lr_decay_factor : float
+        Multiplier of the learning rate on a validation plateau.
+    lr_decay_patience : int
+        Epochs without improvement before the learning rate is reduced.
+    min_delta : float
+        Relative improvement of the validation loss that counts as progress.
+    """
+
+    hidden: tuple[int, ...] = (10, 10, 10, 10)
+    seed: int = 0
+    learning_rate: float = 2e-2
+    batch_size: int = 1024
+    max_epochs: int = 30
+    patience: int = 5
+    lr_decay_factor: float = 0.5
+    lr_decay_patience: int = 2
+    min_delta: float = 1e-4
+
+
+@dataclass
+class TrainingResult:
+    """Outcome of :func:`train_limit_network`.
+
+    Attributes
+    ----------
+    model : LimitMLP
+        Best-validation weights, in eval mode, float32.
+    train_rmse, validation_rmse : float
+        RMSE in N m of the best model on the training and validation split.
+    epochs : int
+        Epochs run.
+    history : list of float
+        Validation RMSE (N m) per epoch.
+    """
+
+    model: "LimitMLP"
+    train_rmse: float
+    validation_rmse: float
+    epochs: int
+    history: list[float] = field(default_factory=list)
+
+
+class LimitMLP(nn.Module):
+    """Torque limit network: raw (angle, velocity) in, torque in N m out.
+
+    Parameters
+    ----------
+    hidden : sequence of int
+        Hidden layer widths (tanh).
+    angle_range, velocity_range : (lo, hi)
+        Grid ranges, rad and rad/s, mapped to [-1, 1].
+    torque_offset, torque_scale : float
+        Output de-normalisation: torque = offset + scale * network output, N m.
+    """
+
+    def __init__(self, hidden: Sequence[int], angle_range: tuple[float, float],
+                 velocity_range: tuple[float, float], torque_offset: float = 0.0,
+                 torque_scale: float = 1.0) -> None:
+        super().__init__()
+        if not hidden or min(hidden) < 1:
+            raise LimitNetworkError(f"hidden layers must be positive widths, got {hidden}")
+        lo = torch.tensor([angle_range[0], velocity_range[0]], dtype=torch.float32)
+        hi = torch.tensor([angle_range[1], velocity_range[1]], dtype=torch.float32)
+        if not bool((hi > lo).all()):
+            raise LimitNetworkError(f"empty input range {angle_range}, {velocity_range}")
+        # x_n = x * in_gain + in_bias maps [lo, hi] to [-1, 1].
+        self.register_buffer("in_gain", 2.0 / (hi - lo))
+        self.register_buffer("in_bias", -(hi + lo) / (hi - lo))
+        self.register_buffer("out_scale", torch.tensor([float(torque_scale)]))
+        self.register_buffer("out_offset", torch.tensor([float(torque_offset)]))
+        layers: list[nn.Module] = []
+        width_in = 2
+        for width in hidden:
+            layers += [nn.Linear(width_in, int(width)), nn.Tanh()]
+            width_in = int(width)
+        layers.append(nn.Linear(width_in, 1))
+        self.body = nn.Sequential(*layers)
+
+    def normalised(self, x: torch.Tensor) -> torch.Tensor:
+        """Network output before de-normalisation, (N, 1)."""
+        return self.body(x * self.in_gain + self.in_bias)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """(N, 2) raw (angle rad, velocity rad/s) -> (N, 1) torque, N m."""
+        return self.normalised(x) * self.out_scale + self.out_offset
+
+
+@contextmanager
+def deterministic_torch(threads: int = 1) -> Iterator[None]:
+    """Deterministic algorithms and a fixed thread count; restores the previous state."""
+    old_threads = torch.get_num_threads()
+    old_det = torch.are_deterministic_algorithms_enabled()
+    torch.set_num_threads(threads)
+    torch.use_deterministic_algorithms(True)
+    try:
+        yield
+    finally:
+        torch.use_deterministic_algorithms(old_det)
+        torch.set_num_threads(old_threads)
+
+
+def split_train_validation(n_samples: int, validation_fraction: float,
+                           rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """Random disjoint index sets for training and validation.
+
+    Parameters
+    ----------
+    n_samples : int
+    validation_fraction : float in (0, 1)
+    rng : numpy Generator
+
+    Returns
+    -------
+    train_index, validation_index : ndarray of int
+    """
+    if not 0.0 < validation_fraction < 1.0:
+        raise LimitNetworkError(f"validation_fraction {validation_fraction} not in (0, 1)")
+    order = rng.permutation(n_samples)
+    n_val = max(1, int(round(validation_fraction * n_samples)))
+    return np.sort(order[n_val:]), np.sort(order[:n_val])
+
+
+def train_limit_network(inputs: np.ndarray, targets: np.ndarray, *,
+                        angle_range: tuple[float, float], velocity_range: tuple[float, float],
+                        validation_index: np.ndarray, config: TrainingConfig = TrainingConfig(),
+                        ) -> TrainingResult:
+    """Fit a :class:`LimitMLP` to (angle, velocity) -> torque samples.
+
+    Parameters
+    ----------
+    inputs : (N, 2) ndarray
+        (angle rad, velocity rad/s).
+    targets : (N,) ndarray
+        Torque, N m.
+    angle_range, velocity_range : (lo, hi)
+        Grid ranges used for input normalisation.
+    validation_index : ndarray of int
+        Rows held out for validation and early stopping; the rest train.
+    config : TrainingConfig
+
+    Returns
+    -------
+    TrainingResult
+    """
+    inputs = np.asarray(inputs, dtype=np.float32)
+    targets = np.asarray(targets, dtype=np.float32).reshape(-1)
+    if inputs.ndim != 2 or inputs.shape[1] != 2 or len(targets) != len(inputs):
+        raise LimitNetworkError(f"inputs must be (N, 2) and targets (N,), got {inputs.shape}, "
+                                f"{targets.shape}")
+    if not (np.isfinite(inputs).all() and np.isfinite(targets).all()):
+        raise LimitNetworkError("training data contain NaN or inf")
+    is_val = np.zeros(len(inputs), dtype=bool)
+    is_val[np.asarray(validation_index, dtype=np.int64)] = True
+    if is_val.all() or not is_val.any():
+        raise LimitNetworkError("validation split must be a non-empty proper subset")
+    offset = float(targets[~is_val].mean())
+    scale = float(targets[~is_val].std()) or 1.0
+    with deterministic_torch():
+        torch.manual_seed(config.seed)
+        model = LimitMLP(config.hidden, angle_range, velocity_range, offset, scale)
+        x_train = torch.from_numpy(inputs[~is_val])
+        y_train = torch.from_numpy((targets[~is_val] - offset) / scale).unsqueeze(1)
+        x_val = torch.from_numpy(inputs[is_val])
+        y_val = torch.from_numpy((targets[is_val] - offset) / scale).unsqueeze(1)
+        optimiser = torch.optim.Adam(model.parameters(), lr=config.learning_rate)
+        scheduler = torch.optim.lr_scheduler.ReduceLROnPlateau(
+            optimiser, factor=config.lr_decay_factor, patience=config.lr_decay_patience)
+        shuffle = torch.Generator().manual_seed(config.seed)
+        best_loss, best_state, since_best, history = np.inf, None, 0, []
+        epoch = 0
+        for epoch in range(1, config.max_epochs + 1):
+            model.train()
+            for batch in torch.randperm(len(x_train), generator=shuffle).split(config.batch_size):
+                optimiser.zero_grad()
+                loss = nn.functional.mse_loss(model.normalised(x_train[batch]), y_train[batch])
+                loss.backward()
+                optimiser.step()
+            model.eval()
+            with torch.no_grad():
+                val_loss = float(nn.functional.mse_loss(model.normalised(x_val), y_val))
+            history.append(float(np.sqrt(val_loss)) * scale)
+            scheduler.step(val_loss)
+            if val_loss < best_loss * (1.0 - config.min_delta):
+                best_loss, since_best = val_loss, 0
+                best_state = {k: v.clone() for k, v in model.state_dict().items()}
+            else:
+                since_best += 1
+                if since_best >= config.patience:
+                    break
+        model.load_state_dict(best_state)
+        model.eval()
+        with torch.no_grad():
+            train_mse = float(nn.functional.mse_loss(model.normalised(x_train), y_train))
+    return TrainingResult(model=model, train_rmse=float(np.sqrt(train_mse)) * scale,
+                          validation_rmse=float(np.sqrt(best_loss)) * scale, epochs=epoch,
+                          history=history)
+
+
+def predict(model: LimitMLP, inputs: np.ndarray) -> np.ndarray:
+    """Torch model prediction.
+
+    Parameters
+    ----------
+    model : LimitMLP
+    inputs : (N, 2) ndarray, (rad, rad/s)
+
+    Returns
+    -------
+    (N,) ndarray, N m (float32 precision)
+    """
+    with torch.no_grad():
+        out = model(torch.as_tensor(np.asarray(inputs, dtype=np.float32)))
+    return out.numpy()[:, 0].astype(np.float64)
+
+
+def export_onnx(model: LimitMLP, metadata: Mapping[str, str], opset: int = DEFAULT_OPSET) -> bytes:
+    """Serialise a limit network to ONNX.
+
+    Parameters
+    ----------
+    model : LimitMLP
+    metadata : mapping str -> str
+        Stored as ``metadata_props`` (joint, side, limit, units, ranges, convention,
+        package version, ...).
+    opset : int
+
+    Returns
+    -------
+    bytes
+        ONNX model, input ``angle_velocity`` float32 [N, 2], output ``torque``
+        float32 [N, 1].
+    """
+    import onnx
+
+    buffer = io.BytesIO()
+    model = model.eval()
+    with deterministic_torch(), warnings.catch_warnings():
+        # The TorchScript exporter warns that it is deprecated; see module docstring.
+        warnings.simplefilter("ignore")
+        torch.onnx.export(model, (torch.zeros(1, 2),), buffer, input_names=[ONNX_INPUT],
+                          output_names=[ONNX_OUTPUT], opset_version=opset, dynamo=False,
+                          dynamic_axes={ONNX_INPUT: {0: "N"}, ONNX_OUTPUT: {0: "N"}})
+    proto = onnx.load_from_string(buffer.getvalue())
+    del proto.metadata_props[:]
+    for key in sorted(metadata):
+        entry = proto.metadata_props.add()
+        entry.key, entry.value = str(key), str(metadata[key])
+    proto.doc_string = "torque limit (N m) of (angle rad, velocity rad/s)"
+    onnx.checker.check_model(proto)
+    return proto.SerializeToString(deterministic=True)
+
+
+def onnx_predict(onnx_bytes: bytes, inputs: np.ndarray) -> np.ndarray:
+    """Evaluate an exported limit network with onnxruntime.
+
+    Parameters
+    ----------
+    onnx_bytes : bytes
+    inputs : (N, 2) ndarray, (rad, rad/s)
+
+    Returns
+    -------
+    (N,) ndarray, N m
+    """
+    import onnxruntime as ort
+
+    options = ort.SessionOptions()
+    options.intra_op_num_threads = 1
+    options.inter_op_num_threads = 1
+    session = ort.InferenceSession(onnx_bytes, options, providers=["CPUExecutionProvider"])
+    out = session.run([ONNX_OUTPUT], {ONNX_INPUT: np.asarray(inputs, dtype=np.float32)})[0]
+    return out[:, 0].astype(np.float64)
+
+
+def check_onnx_agreement(model: LimitMLP, onnx_bytes: bytes, angle_edges: np.ndarray,
+                         velocity_edges: np.ndarray, tolerance: float = 1e-4,
+                         refine: int = 4) -> float:
+    """Compare torch and onnxruntime on the whole grid; raise if they disagree.
+
+    The check points are a ``refine``-times finer lattice spanning the grid range
+    edge to edge (so it covers cell centres, borders and corners).  Each point may
+    differ by ``tolerance`` plus a float32 rounding slack of
+    8 eps32 (|torque_scale| + |torque|), about 1e-6 relative: both runtimes compute in
+    float32 with different summation orders and tanh kernels, and the difference,
+    a few eps32 in normalised units, is multiplied by the output scale.  For limits
+    of ~100 N m the slack is ~1e-4 N m; measured 2.4e-4 N m for a 1500 N m surface,
+    which a purely absolute 1e-4 N m bound would reject although the export is exact.
+    A wrong export differs by N m, far beyond this.
+
+    Parameters
+    ----------
+    model : LimitMLP
+    onnx_bytes : bytes
+    angle_edges : (A+1,) ndarray, rad
+    velocity_edges : (V+1,) ndarray, rad/s
+    tolerance : float
+        Allowed absolute difference before float32 rounding slack, N m.
+    refine : int
+
+    Returns
+    -------
+    float
+        Largest absolute difference, N m.
+    """
+    a = np.linspace(angle_edges[0], angle_edges[-1], refine * (len(angle_edges) - 1) + 1)
+    v = np.linspace(velocity_edges[0], velocity_edges[-1], refine * (len(velocity_edges) - 1) + 1)
+    ga, gv = np.meshgrid(a, v, indexing="ij")
+    points = np.column_stack([ga.ravel(), gv.ravel()])
+    reference = predict(model, points)
+    gap = np.abs(reference - onnx_predict(onnx_bytes, points))
+    eps32 = float(np.finfo(np.float32).eps)
+    allowed = tolerance + 8.0 * eps32 * (abs(float(model.out_scale)) + np.abs(reference))
+    difference = float(np.max(gap))
+    if not np.all(gap <= allowed):
+        worst = int(np.argmax(gap - allowed))
+        raise LimitNetworkError(
+            f"ONNX and torch disagree by {gap[worst]:.3g} N m at (angle, velocity) = "
+            f"{tuple(np.round(points[worst], 4))} (allowed {allowed[worst]:.3g} N m)")
+    return difference
+
+
+def onnx_metadata(onnx_bytes: bytes) -> dict[str, str]:
+    """The ``metadata_props`` of an ONNX model as a dict."""
+    import onnx
+
+    return {p.key: p.value for p in onnx.load_from_string(onnx_bytes).metadata_props}

@@ -1,0 +1,207 @@
+"""The common in-memory motion type that every corpus reader produces.
+
+Conventions (see ``docs/conventions.md``): SI units, world frame Z up, quaternions in SciPy's
+scalar-last ``(x, y, z, w)`` order, local rotations relative to the parent segment.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from torquelimits.kinematics import quaternion_to_matrix
+
+
+class MotionError(ValueError):
+    """A clip that cannot be used, with the file and the problem in the message."""
+
+
+@dataclass(frozen=True)
+class Skeleton:
+    """A kinematic tree of J joints in topological order.
+
+    Attributes
+    ----------
+    names : tuple of str, length J
+        Joint names; joint j also names the segment that moves with it.
+    parents : (J,) int
+        Parent index of each joint, ``parents[0] == -1`` and ``parents[j] < j``.
+    offsets : (J, 3) float, m
+        Position of joint j in its parent's frame at rest (zero for the root).
+    end_offsets : (J, 3) float, m
+        For a leaf joint, the tip of its segment (BVH ``End Site``) in the joint's own frame;
+        zeros for joints with children.
+    """
+
+    names: tuple[str, ...]
+    parents: np.ndarray
+    offsets: np.ndarray
+    end_offsets: np.ndarray
+
+    def __post_init__(self) -> None:
+        parents = np.asarray(self.parents, dtype=np.int64)
+        n = len(self.names)
+        if parents.shape != (n,) or np.shape(self.offsets) != (n, 3) or np.shape(self.end_offsets) != (n, 3):
+            raise MotionError(f"skeleton arrays do not match its {n} joint names")
+        if n == 0 or parents[0] != -1 or np.any(parents[1:] < 0) or np.any(parents[1:] >= np.arange(1, n)):
+            raise MotionError("skeleton joints are not in topological order with a single root")
+        if len(set(self.names)) != n:
+            raise MotionError("skeleton has duplicate joint names")
+        object.__setattr__(self, "parents", parents)
+        object.__setattr__(self, "offsets", np.asarray(self.offsets, dtype=float))
+        object.__setattr__(self, "end_offsets", np.asarray(self.end_offsets, dtype=float))
+
+    @property
+    def n_joints(self) -> int:
+        return len(self.names)
+
+    def index(self, name: str) -> int:
+        """Index of the joint called ``name``; a ``KeyError`` naming it when absent."""
+        try:
+            return self.names.index(name)
+        except ValueError:
+            raise KeyError(f"skeleton has no joint {name!r}") from None
+
+    def children(self, j: int) -> list[int]:
+        """Indices of the joints whose parent is ``j``."""
+        return [int(c) for c in np.flatnonzero(self.parents == j)]
+
+
+@dataclass(frozen=True)
+class Motion:
+    """One clip: a skeleton and, per frame, the root position and every local rotation.
+
+    Attributes
+    ----------
+    skeleton : Skeleton
+    root_position : (T, 3) float, m
+        Root joint position in the world frame (Z up).
+    rotations : (T, J, 4) float
+        Unit quaternions (x, y, z, w): rotation of segment j relative to its parent (the root's
+        relative to the world).
+    frame_rate : float, Hz
+    clip_id, subject, source : str
+        Identifier, subject id and the path the clip was read from.
+    """
+
+    skeleton: Skeleton
+    root_position: np.ndarray
+    rotations: np.ndarray
+    frame_rate: float
+    clip_id: str = ""
+    subject: str = ""
+    source: str = ""
+    meta: dict = field(default_factory=dict, compare=False)
+
+    @property
+    def n_frames(self) -> int:
+        return int(self.root_position.shape[0])
+
+    @property
+    def duration(self) -> float:
+        """Clip length in seconds (frames / rate)."""
+        return self.n_frames / self.frame_rate
+
+    def positions(self) -> np.ndarray:
+        """World joint positions, (T, J, 3) m."""
+        return forward_kinematics(self.skeleton, self.root_position, self.rotations)[0]
+
+
+def forward_kinematics(
+    skeleton: Skeleton, root_position: np.ndarray, rotations: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """World positions and orientations of every joint, for all frames at once.
+
+    Parameters
+    ----------
+    skeleton : Skeleton with J joints
+    root_position : (T, 3) float, m
+    rotations : (T, J, 4) float, local unit quaternions (x, y, z, w)
+
+    Returns
+    -------
+    positions : (T, J, 3) float, m, world frame
+    orientations : (T, J, 3, 3) float, rotation of each segment frame to the world frame
+    """
+    local = quaternion_to_matrix(rotations)
+    n_frames = local.shape[0]
+    positions = np.empty((n_frames, skeleton.n_joints, 3))
+    orientations = np.empty_like(local)
+    positions[:, 0] = root_position
+    orientations[:, 0] = local[:, 0]
+    for j in range(1, skeleton.n_joints):
+        p = skeleton.parents[j]
+        orientations[:, j] = orientations[:, p] @ local[:, j]
+        positions[:, j] = positions[:, p] + orientations[:, p] @ skeleton.offsets[j]
+    return positions, orientations
+
+
+def segment_tips(skeleton: Skeleton, positions: np.ndarray, orientations: np.ndarray) -> np.ndarray:
+    """World positions of the leaf segments' End Sites, NaN for joints with children.
+
+    Parameters
+    ----------
+    skeleton : Skeleton with J joints
+    positions : (T, J, 3) float, m, from :func:`forward_kinematics`
+    orientations : (T, J, 3, 3) float, from :func:`forward_kinematics`
+
+    Returns
+    -------
+    (T, J, 3) float, m
+    """
+    tips = positions + np.einsum("tjab,jb->tja", orientations, skeleton.end_offsets)
+    has_children = np.isin(np.arange(skeleton.n_joints), skeleton.parents)
+    tips[:, has_children] = np.nan
+    return tips
+
+
+def rest_height(skeleton: Skeleton) -> float:
+    """Standing height of the rest pose: vertical extent of all joints and End Sites, m.
+
+    At rest every local rotation is the identity, so world positions are cumulative offsets.
+    """
+    n = skeleton.n_joints
+    identity = np.tile([0.0, 0.0, 0.0, 1.0], (1, n, 1))
+    positions, orientations = forward_kinematics(skeleton, np.zeros((1, 3)), identity)
+    tips = segment_tips(skeleton, positions, orientations)
+    z = np.concatenate([positions[0, :, 2], tips[0, :, 2][~np.isnan(tips[0, :, 2])]])
+    return float(z.max() - z.min())
+
+
+#: Plausible range of frame rates for motion capture, Hz.
+FRAME_RATE_RANGE = (10.0, 2000.0)
+#: Plausible adult standing heights, m; outside it the length unit is almost surely wrong.
+HEIGHT_RANGE = (1.0, 2.3)
+
+
+def check_motion(motion: Motion, min_frames: int = 3) -> None:
+    """Raise :class:`MotionError` naming the file when a clip is unusable.
+
+    Checks: finite values, at least ``min_frames`` frames (central differences need 3), a
+    frame rate in :data:`FRAME_RATE_RANGE`, unit quaternions, and a rest-pose standing height in
+    :data:`HEIGHT_RANGE` (catches a wrong length unit).
+    """
+    where = motion.source or motion.clip_id or "<motion>"
+    rate = motion.frame_rate
+    if not np.isfinite(rate) or not FRAME_RATE_RANGE[0] <= rate <= FRAME_RATE_RANGE[1]:
+        raise MotionError(f"{where}: frame rate {rate} Hz is outside {FRAME_RATE_RANGE} Hz")
+    if motion.n_frames < min_frames:
+        raise MotionError(f"{where}: clip has {motion.n_frames} frames, at least {min_frames} are needed")
+    if motion.rotations.shape != (motion.n_frames, motion.skeleton.n_joints, 4):
+        raise MotionError(f"{where}: rotations have shape {motion.rotations.shape}, expected "
+                          f"({motion.n_frames}, {motion.skeleton.n_joints}, 4)")
+    for name, array in (("root position", motion.root_position), ("rotations", motion.rotations),
+                        ("offsets", motion.skeleton.offsets)):
+        bad = ~np.isfinite(array)
+        if bad.any():
+            frames = np.unique(np.nonzero(bad)[0])[:5] if array.ndim > 2 or name == "root position" else []
+            raise MotionError(f"{where}: {name} contain NaN or infinite values"
+                              + (f" (frames {list(map(int, frames))}...)" if len(frames) else ""))
+    norms = np.linalg.norm(motion.rotations, axis=-1)
+    if np.abs(norms - 1.0).max() > 1e-6:
+        raise MotionError(f"{where}: rotations are not unit quaternions")
+    height = rest_height(motion.skeleton)
+    if not HEIGHT_RANGE[0] <= height <= HEIGHT_RANGE[1]:
+        raise MotionError(f"{where}: standing height {height:.3f} m is outside {HEIGHT_RANGE} m; "
+                          "is the corpus length unit right?")

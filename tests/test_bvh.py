@@ -1,0 +1,181 @@
+"""BVH reader and writer: round trips, Euler orders against SciPy, real CMU clips, bad input."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from torquelimits.bvh import BVHError, read_bvh, write_bvh
+from torquelimits.motion import Motion, MotionError, Skeleton, check_motion, forward_kinematics, rest_height
+
+CMU_UNIT = 0.0254 / 0.45
+
+
+def small_motion(n_frames: int = 40, seed: int = 0) -> Motion:
+    """A 5-joint chain with a branch, random smooth rotations, a moving root."""
+    rng = np.random.default_rng(seed)
+    names = ("Hips", "Spine", "Head", "LeftLeg", "LeftFoot")
+    parents = np.array([-1, 0, 1, 0, 3])
+    offsets = np.array([[0, 0, 0], [0, 0, 0.5], [0, 0.02, 0.4], [0.1, 0, -0.45], [0, 0, -0.45]], float)
+    end = np.zeros((5, 3))
+    end[2] = [0, 0, 0.2]
+    end[4] = [0, 0.15, -0.05]
+    t = np.linspace(0, 1, n_frames)[:, None]
+    rotvec = np.sin(2 * np.pi * t[:, :, None] * rng.uniform(0.5, 2, (1, 5, 3)) + rng.uniform(0, 6, (1, 5, 3)))
+    rotations = Rotation.from_rotvec(rotvec.reshape(-1, 3)).as_quat().reshape(n_frames, 5, 4)
+    root = np.c_[t[:, 0], 0.1 * t[:, 0], 1.0 + 0.05 * np.sin(6 * t[:, 0])]
+    return Motion(Skeleton(names, parents, offsets, end), root, rotations, 100.0, "small", "s1")
+
+
+@pytest.mark.parametrize("order", ["ZYX", "XYZ", "YXZ", "ZXY"])
+@pytest.mark.parametrize("up_axis,unit", [("y", CMU_UNIT), ("z", 0.01)])
+def test_round_trip_gives_same_joint_positions(tmp_path, order, up_axis, unit):
+    motion = small_motion()
+    path = tmp_path / "clip.bvh"
+    write_bvh(motion, path, length_unit=unit, up_axis=up_axis, channel_order=order)
+    back = read_bvh(path, length_unit=unit, up_axis=up_axis, drop_first_frame=False)
+    assert back.skeleton.names == motion.skeleton.names
+    np.testing.assert_array_equal(back.skeleton.parents, motion.skeleton.parents)
+    np.testing.assert_allclose(back.positions(), motion.positions(), atol=1e-9, rtol=0)
+    np.testing.assert_allclose(back.skeleton.end_offsets, motion.skeleton.end_offsets, atol=1e-9)
+    assert back.frame_rate == pytest.approx(100.0)
+
+
+@pytest.mark.parametrize("order", ["ZYX", "XZY", "YZX"])
+def test_euler_channels_follow_scipy_intrinsic_convention(tmp_path, order):
+    """A single joint rotated by known channel values equals SciPy's intrinsic Euler rotation."""
+    angles = np.array([30.0, -50.0, 70.0])
+    channels = " ".join(f"{a}rotation" for a in order)
+    text = (f"HIERARCHY\nROOT A\n{{\n OFFSET 0 0 0\n CHANNELS 6 Xposition Yposition Zposition {channels}\n"
+            f" JOINT B\n {{\n  OFFSET 1 0 0\n  CHANNELS 3 {channels}\n  End Site\n  {{\n   OFFSET 0 2 0\n  }}\n }}\n}}\n"
+            f"MOTION\nFrames: 1\nFrame Time: 0.01\n0 0 0 {' '.join(map(str, angles))} 0 0 0\n")
+    path = tmp_path / "one.bvh"
+    path.write_text(text)
+    motion = read_bvh(path, up_axis="z", drop_first_frame=False)
+    expected = Rotation.from_euler(order, angles, degrees=True)
+    got = Rotation.from_quat(motion.rotations[0, 0])
+    assert (got.inv() * expected).magnitude() < 1e-12
+    np.testing.assert_allclose(motion.positions()[0, 1], expected.apply([1, 0, 0]), atol=1e-12)
+
+
+def test_y_up_file_comes_out_z_up(tmp_path):
+    text = ("HIERARCHY\nROOT A\n{\n OFFSET 0 0 0\n CHANNELS 6 Xposition Yposition Zposition Zrotation Yrotation Xrotation\n"
+            " JOINT B\n {\n  OFFSET 0 1 0\n  CHANNELS 3 Zrotation Yrotation Xrotation\n  End Site\n  {\n   OFFSET 0 1 0\n  }\n }\n}\n"
+            "MOTION\nFrames: 1\nFrame Time: 0.01\n1 2 3 0 0 0 0 0 0\n")
+    path = tmp_path / "up.bvh"
+    path.write_text(text)
+    m = read_bvh(path, length_unit=0.5, up_axis="y", drop_first_frame=False)
+    np.testing.assert_allclose(m.root_position[0], [0.5, -1.5, 1.0], atol=1e-12)  # (x, -z, y) * unit
+    np.testing.assert_allclose(m.skeleton.offsets[1], [0, 0, 0.5], atol=1e-12)
+
+
+def test_real_cmu_walk_has_human_height_and_walking_speed(cmu_walk):
+    motion = read_bvh(cmu_walk, length_unit=CMU_UNIT, up_axis="y")
+    assert motion.meta["dropped_reference_frame"], "CMU's first frame is a T reference pose"
+    assert motion.n_frames == 343 and motion.frame_rate == 120.0
+    check_motion(motion)
+    # Joint-centre height (ankle to head End Site, no skull top, no sole): CMU subject 02.
+    assert 1.3 < rest_height(motion.skeleton) < 1.9
+    positions = motion.positions()
+    hip_height = positions[:, 0, 2].mean()
+    assert 0.85 < hip_height < 1.05  # README: about 16.7 units = 0.94 m
+    speed = np.linalg.norm(positions[-1, 0, :2] - positions[0, 0, :2]) / motion.duration
+    assert 1.0 < speed < 1.5  # README: about 1.2 m/s; human walking 1.0-1.5 m/s
+
+
+def test_real_cmu_jumps_parse(shared_dir):
+    motion = read_bvh(shared_dir / "mocap/cmu/01_01.bvh", length_unit=CMU_UNIT)
+    check_motion(motion)
+    assert motion.n_frames == 2751 and motion.skeleton.n_joints == 31
+
+
+def test_reference_frame_detection_keeps_ordinary_first_frames(tmp_path):
+    motion = small_motion()
+    write_bvh(motion, tmp_path / "a.bvh")
+    assert read_bvh(tmp_path / "a.bvh").n_frames == motion.n_frames  # auto keeps frame 0
+    t_pose = motion.rotations.copy()
+    t_pose[0] = [0, 0, 0, 1]
+    t_pose[0, 3] = Rotation.from_euler("x", 80, degrees=True).as_quat()
+    write_bvh(Motion(motion.skeleton, motion.root_position, t_pose, 100.0), tmp_path / "b.bvh")
+    assert read_bvh(tmp_path / "b.bvh").n_frames == motion.n_frames - 1
+
+
+def _write_text(tmp_path, text, name="bad.bvh"):
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def test_missing_file_is_named(tmp_path):
+    with pytest.raises(BVHError, match="nope.bvh: file not found"):
+        read_bvh(tmp_path / "nope.bvh")
+
+
+def test_truncated_file_is_named(tmp_path):
+    good = tmp_path / "good.bvh"
+    write_bvh(small_motion(), good)
+    lines = good.read_text().splitlines()
+    path = _write_text(tmp_path, "\n".join(lines[:-5]) + "\n", "cut.bvh")
+    with pytest.raises(BVHError, match=r"cut.bvh: truncated: header says 40 frames, file has 35"):
+        read_bvh(path)
+    path = _write_text(tmp_path, "\n".join(lines[:12]) + "\n", "cut2.bvh")
+    with pytest.raises(BVHError, match=r"cut2.bvh: broken hierarchy"):
+        read_bvh(path)
+
+
+def test_wrong_channel_count_is_named(tmp_path):
+    good = tmp_path / "good.bvh"
+    write_bvh(small_motion(), good)
+    lines = good.read_text().splitlines()
+    lines[-1] += " 0.5"
+    with pytest.raises(BVHError, match="bad.bvh: wrong channel count"):
+        read_bvh(_write_text(tmp_path, "\n".join(lines)))
+
+
+def test_broken_hierarchy_is_named(tmp_path):
+    good = tmp_path / "good.bvh"
+    write_bvh(small_motion(), good)
+    text = good.read_text().replace("OFFSET", "OFSET", 1)
+    with pytest.raises(BVHError, match="bad.bvh: broken hierarchy: expected 'OFFSET'"):
+        read_bvh(_write_text(tmp_path, text))
+    text = good.read_text().replace("}\nMOTION", "MOTION")
+    with pytest.raises(BVHError, match="unclosed joint block"):
+        read_bvh(_write_text(tmp_path, text, "b2.bvh"))
+
+
+def test_nan_values_are_named(tmp_path):
+    good = tmp_path / "good.bvh"
+    write_bvh(small_motion(), good)
+    lines = good.read_text().splitlines()
+    lines[-3] = lines[-3].replace(lines[-3].split()[4], "nan", 1)
+    with pytest.raises(BVHError, match="bad.bvh: MOTION block contains NaN"):
+        read_bvh(_write_text(tmp_path, "\n".join(lines)))
+
+
+@pytest.mark.parametrize("n_frames", [0, 1, 2])
+def test_too_short_clip_is_named(tmp_path, n_frames):
+    motion = small_motion(n_frames=max(n_frames, 1))
+    motion = Motion(motion.skeleton, motion.root_position[:n_frames], motion.rotations[:n_frames], 100.0)
+    path = tmp_path / f"short{n_frames}.bvh"
+    write_bvh(motion, path)
+    clip = read_bvh(path, drop_first_frame=False)
+    with pytest.raises(MotionError, match=f"short{n_frames}.bvh: clip has {n_frames} frames, at least 3"):
+        check_motion(clip)
+
+
+@pytest.mark.parametrize("frame_time,problem", [("0", "not positive"), ("10", "frame rate 0.1 Hz"),
+                                                ("0.00001", "frame rate 100000.0 Hz")])
+def test_absurd_frame_rate_is_named(tmp_path, frame_time, problem):
+    good = tmp_path / "good.bvh"
+    write_bvh(small_motion(), good)
+    text = good.read_text().replace("Frame Time: 0.0100000000", f"Frame Time: {frame_time}")
+    path = _write_text(tmp_path, text)
+    with pytest.raises(MotionError, match=f"bad.bvh: .*{problem}"):
+        check_motion(read_bvh(path))
+
+
+def test_unit_mistake_is_caught_by_height(cmu_walk):
+    motion = read_bvh(cmu_walk, length_unit=1.0)  # forgot the CMU unit: a 25 m tall person
+    with pytest.raises(MotionError, match=r"02_01.bvh: standing height 25.* is the corpus length unit right"):
+        check_motion(motion)

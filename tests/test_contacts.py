@@ -1,0 +1,161 @@
+"""Tests for torquelimits.contacts: ground height, contact flags, pyramids, contact Jacobian."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from torquelimits.contacts import (
+    contact_jacobian,
+    detect_contacts,
+    estimate_ground_height,
+    pyramid_basis,
+)
+
+
+def _walking_like_heights(rng: np.random.Generator, ground: float) -> np.ndarray:
+    """Heel/toe heights of two feet over 4 gait cycles at 120 Hz, plus mocap noise.
+
+    Each foot is on the ground 60 % of its cycle (stance) and lifted up to 0.15 m in
+    swing; the feet are half a cycle apart, so one is always down, as in walking.
+    """
+    t = np.arange(480) / 120.0
+    phase = (t / 1.0)[:, None] + np.array([0.0, 0.0, 0.5, 0.5])[None, :]
+    swing = (phase % 1.0) > 0.6
+    lift = np.where(swing, 0.15 * np.sin(np.pi * ((phase % 1.0) - 0.6) / 0.4), 0.0)
+    return ground + lift + rng.normal(0.0, 0.003, lift.shape)
+
+
+def test_ground_height_recovers_offset_floor_despite_flight_and_glitches() -> None:
+    rng = np.random.default_rng(3)
+    heights = _walking_like_heights(rng, ground=0.372)
+    # A flight phase (jump): all points 0.2-0.4 m up for 15 % of the frames.
+    heights[100:172] += 0.3
+    # Marker glitches: 1 % of frames with a point 0.5 m below the floor.
+    glitch = rng.choice(heights.shape[0], size=5, replace=False)
+    heights[glitch, 0] -= 0.5
+    estimate = estimate_ground_height(heights)
+    # Bias of a low percentile of Gaussian noise (sigma 3 mm) is ~ -1.6 sigma = 5 mm.
+    assert abs(estimate - 0.372) < 0.008
+    # The minimum would have been fooled by the glitches.
+    assert heights.min() < 0.372 - 0.4
+
+
+@pytest.mark.parametrize(
+    "bad, message",
+    [
+        (np.zeros((0, 3)), "shape"),
+        (np.zeros(5), "shape"),
+        (np.array([[0.0, np.nan], [0.0, 0.0]]), "non-finite"),
+    ],
+)
+def test_ground_height_rejects_bad_input(bad: np.ndarray, message: str) -> None:
+    with pytest.raises(ValueError, match=message):
+        estimate_ground_height(bad)
+
+
+def test_ground_height_rejects_bad_percentile() -> None:
+    with pytest.raises(ValueError, match="percentile"):
+        estimate_ground_height(np.zeros((3, 2)), percentile=150.0)
+
+
+def test_detect_contacts_requires_low_and_slow() -> None:
+    ground = 0.1
+    points = np.array(
+        [
+            [[0.0, 0.0, 0.10], [0.0, 0.0, 0.13], [0.0, 0.0, 0.20], [0.0, 0.0, 0.05]],
+        ]
+    )
+    velocity = np.array(
+        [[[0.0, 0.0, 0.0], [0.3, 0.0, 0.0], [0.0, 0.0, 0.0], [1.0, 1.0, 0.0]]]
+    )
+    flags = detect_contacts(points, velocity, ground, height_tol=0.04, speed_tol=0.5)
+    # On the ground and still; 3 cm up moving 0.3 m/s; 10 cm up (too high);
+    # below the ground but sliding at 1.41 m/s (too fast).
+    np.testing.assert_array_equal(flags, [[True, True, False, False]])
+
+
+def test_detect_contacts_thresholds_are_inclusive_and_speed_is_3d() -> None:
+    points = np.zeros((1, 2, 3))
+    points[0, 0, 2] = 0.04
+    velocity = np.zeros((1, 2, 3))
+    velocity[0, 1] = [0.3, 0.0, 0.4]  # |v| = 0.5 exactly
+    np.testing.assert_array_equal(
+        detect_contacts(points, velocity, 0.0, height_tol=0.04, speed_tol=0.5), [[True, True]]
+    )
+    velocity[0, 1] = [0.3, 0.0, 0.41]
+    assert not detect_contacts(points, velocity, 0.0, height_tol=0.04, speed_tol=0.5)[0, 1]
+
+
+def test_detect_contacts_rejects_bad_input() -> None:
+    points = np.zeros((2, 3, 3))
+    with pytest.raises(ValueError, match="shape"):
+        detect_contacts(points, np.zeros((2, 3, 2)), 0.0)
+    bad = points.copy()
+    bad[1, 2, 0] = np.nan
+    with pytest.raises(ValueError, match="frame 1"):
+        detect_contacts(bad, points, 0.0)
+    with pytest.raises(ValueError, match=">= 0"):
+        detect_contacts(points, points, 0.0, height_tol=-0.01)
+
+
+def test_pyramid_basis_four_sides_is_the_issue_basis() -> None:
+    basis = pyramid_basis(mu=0.8, sides=4)
+    n, t1, t2 = np.eye(3)[2], np.eye(3)[0], np.eye(3)[1]
+    np.testing.assert_array_equal(basis.directions, np.stack([n, t1, t2, -t1, -t2], axis=1))
+    np.testing.assert_array_equal(basis.friction_row, [0.8, -1.0, -1.0, -1.0, -1.0])
+
+
+@pytest.mark.parametrize("sides", [3, 4, 6, 8])
+def test_pyramid_cone_is_inscribed_in_coulomb_cone(sides: int) -> None:
+    mu = 0.7
+    basis = pyramid_basis(mu=mu, sides=sides)
+    rng = np.random.default_rng(sides)
+    # Random feasible coefficients: lam >= 0 and sum(lam_t) <= mu lam_n.
+    lam = rng.uniform(0.0, 1.0, (1000, 1 + sides))
+    lam[:, 0] = lam[:, 1:].sum(axis=1) / mu * rng.uniform(1.0, 3.0, 1000)
+    forces = lam @ basis.directions.T
+    tangential = np.linalg.norm(forces[:, :2], axis=1)
+    assert np.all(tangential <= mu * forces[:, 2] + 1e-12)
+    # The pyramid edges touch the Coulomb cone: lam = e_n + mu e_i gives |f_t| = mu f_n.
+    for i in range(sides):
+        edge = np.zeros(1 + sides)
+        edge[0], edge[1 + i] = 1.0, mu
+        assert basis.friction_row @ edge == pytest.approx(0.0, abs=1e-15)
+        force = basis.directions @ edge
+        assert np.hypot(force[0], force[1]) == pytest.approx(mu * force[2], rel=1e-12)
+    np.testing.assert_allclose(basis.directions[:2, 1:].sum(axis=1), 0.0, atol=1e-12)
+
+
+@pytest.mark.parametrize("mu, sides", [(-0.1, 4), (np.nan, 4), (1.0, 2), (1.0, 4.5)])
+def test_pyramid_basis_rejects_bad_parameters(mu: float, sides: float) -> None:
+    with pytest.raises(ValueError):
+        pyramid_basis(mu, sides)  # type: ignore[arg-type]
+
+
+def test_contact_jacobian_matches_explicit_wrench_sum() -> None:
+    rng = np.random.default_rng(11)
+    n_frames, n_contacts = 7, 3
+    basis = pyramid_basis(1.0, 4)
+    points = rng.normal(size=(n_frames, n_contacts, 3))
+    root = rng.normal(size=(n_frames, 3))
+    lam = rng.uniform(0.0, 10.0, (n_frames, n_contacts, 5))
+    jacobian = contact_jacobian(points, root, basis)
+    assert jacobian.shape == (n_frames, 6, 5 * n_contacts)
+    wrench = np.einsum("tij,tj->ti", jacobian, lam.reshape(n_frames, -1))
+    # Independent: per frame and contact, force f = B lam, moment written out by components.
+    for t in range(n_frames):
+        expected = np.zeros(6)
+        for c in range(n_contacts):
+            fx, fy, fz = basis.directions @ lam[t, c]
+            rx, ry, rz = points[t, c] - root[t]
+            expected += [fx, fy, fz, ry * fz - rz * fy, rz * fx - rx * fz, rx * fy - ry * fx]
+        np.testing.assert_allclose(wrench[t], expected, rtol=1e-12, atol=1e-12)
+
+
+def test_contact_jacobian_rejects_mismatched_shapes() -> None:
+    basis = pyramid_basis()
+    with pytest.raises(ValueError, match="root_position"):
+        contact_jacobian(np.zeros((4, 2, 3)), np.zeros((3, 3)), basis)
+    with pytest.raises(ValueError, match="contact_points"):
+        contact_jacobian(np.zeros((4, 2)), np.zeros((4, 3)), basis)

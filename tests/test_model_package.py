@@ -1,0 +1,203 @@
+"""End-to-end tests of the issue-5 stage on synthetic samples: package, hashes, versions."""
+from __future__ import annotations
+
+import hashlib
+import json
+import runpy
+import shutil
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from torquelimits import limit_networks as ln
+from torquelimits import model_package as mp
+
+SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "build_limits.py"
+JOINTS = {"knee": {"kind": "hinge", "sides": {"left": "LeftLeg", "right": "RightLeg"}},
+          "hip": {"kind": "ball", "sides": {"left": "LeftUpLeg"}}}
+
+
+def _limits(models_dir: Path, seed: int = 0) -> dict:
+    """Small but complete limits config: few cells and epochs keep the test fast."""
+    return {"package_name": "synthetic", "package_version": "1.0.0", "models_dir": str(models_dir),
+            "joints": JOINTS,
+            "grid": {"angle_bins": 8, "velocity_bins": 6},
+            "training": {"samples_per_cell": 20, "max_epochs": 3, "seed": seed},
+            "plots": {"max_points": 500, "dpi": 50}}
+
+
+def _samples(n: int = 4000) -> pd.DataFrame:
+    """Mirrored knees about +/-x and a hip, with torque rising with flexion."""
+    rng = np.random.default_rng(0)
+    parts = []
+    for joint, axis in (("LeftLeg", [1.0, 0, 0]), ("RightLeg", [-1.0, 0, 0]),
+                        ("LeftUpLeg", [0.0, 0.6, 0.8])):
+        axis = np.array(axis)
+        flexion = rng.uniform(-0.05, 2.0, n)
+        velocity = rng.normal(0.0, 3.0, n)
+        torque = 40.0 * flexion * (1 - 0.05 * velocity) + rng.normal(0, 10.0, n)
+        parts.append(pd.DataFrame({
+            "corpus": "synthetic", "clip": np.where(np.arange(n) < n // 2, "c1", "c2"),
+            "subject": "s01", "frame": np.arange(n, dtype=np.int32), "time": np.arange(n) / 120.0,
+            "joint": joint,
+            **{f"rot_{c}": flexion * axis[i] for i, c in enumerate("xyz")},
+            **{f"omega_{c}": velocity * axis[i] for i, c in enumerate("xyz")},
+            **{f"tau_{c}": torque * axis[i] for i, c in enumerate("xyz")},
+            "n_contacts": np.int16(1), "grf_x": 0.0, "grf_y": 0.0, "grf_z": 700.0,
+            "residual_force": 0.0, "residual_moment": 0.0,
+            "qp_status": np.where(np.arange(n) % 50 == 0, "failed", "ok")}))
+    return pd.concat(parts, ignore_index=True)
+
+
+def _run_script(tmp: Path, limits: dict, tag: str) -> dict:
+    """Run scripts/build_limits.py as Snakemake would, with an injected ``snakemake``."""
+    receipt = tmp / f"receipt_{tag}.json"
+    snakemake = SimpleNamespace(
+        input=SimpleNamespace(samples=[str(tmp / "samples.parquet")],
+                              manifests=[str(tmp / "manifest.parquet")]),
+        params=SimpleNamespace(limits=limits, config={"limits": limits, "body": {"density": 1000}}),
+        output=SimpleNamespace(receipt=str(receipt)))
+    runpy.run_path(str(SCRIPT), init_globals={"snakemake": snakemake})
+    return json.loads(receipt.read_text())
+
+
+@pytest.fixture(scope="module")
+def published(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("limits")
+    _samples().to_parquet(tmp / "samples.parquet", index=False)
+    pd.DataFrame({"clip_id": ["c2", "c1"], "path": ["/x/c2.bvh", "/x/c1.bvh"],
+                  "sha256": ["b" * 64, "a" * 64]}).to_parquet(tmp / "manifest.parquet", index=False)
+    limits = _limits(tmp / "models")
+    receipt = _run_script(tmp, limits, "first")
+    return tmp, limits, receipt, Path(receipt["path"])
+
+
+def test_package_contents_and_hashes(published):
+    tmp, _, receipt, package = published
+    assert receipt["status"] == "published"
+    assert package == tmp / "models" / "synthetic" / "1.0.0"
+    manifest = mp.verify_package(package)
+    expected_onnx = {"knee_left_flexion.onnx", "knee_left_extension.onnx",
+                     "knee_right_flexion.onnx", "knee_right_extension.onnx",
+                     "hip_left_magnitude.onnx"}
+    names = {p.name for p in package.iterdir()}
+    assert expected_onnx | {"grids.parquet", "samples_summary.parquet", "manifest.json",
+                            "MODEL_CARD.md", "knee_left.png", "knee_right.png",
+                            "hip_left.png"} == names
+    for name, digest in manifest["files"].items():
+        assert hashlib.sha256((package / name).read_bytes()).hexdigest() == digest
+    # Corpus hash over sorted (clip_id, sha256), computed independently.
+    text = "".join(f"{c}\t{s}\n" for c, s in sorted([("c1", "a" * 64), ("c2", "b" * 64)]))
+    assert manifest["inputs"]["corpus_sha256"] == hashlib.sha256(text.encode()).hexdigest()
+    assert manifest["config"]["body"] == {"density": 1000}
+    assert manifest["limits_config"]["grid"]["angle_bins"] == 8
+    assert manifest["row_counts"]["dropped_qp_status"] == 3 * 80
+    assert {"numpy", "torch", "onnx"} <= set(manifest["versions"])
+    assert "commit" in manifest["git"]
+    assert (package / "knee_left.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    card = (package / "MODEL_CARD.md").read_text()
+    assert "flexion" in card and "synthetic" in card
+
+
+def test_every_joint_has_its_limits_and_lower_below_upper(published):
+    _, _, _, package = published
+    grids = pd.read_parquet(package / "grids.parquet")
+    limits = grids.groupby(["joint", "side"])["action"].agg(lambda s: tuple(sorted(set(s))))
+    assert limits.to_dict() == {("hip", "left"): ("magnitude",),
+                                ("knee", "left"): ("extension", "flexion"),
+                                ("knee", "right"): ("extension", "flexion")}
+    assert (grids.groupby(["joint", "side", "limit"]).size() == 8 * 6).all()
+    for side in ("left", "right"):
+        knee = grids[(grids["joint"] == "knee") & (grids["side"] == side)]
+        wide = knee.pivot_table(index=["angle_index", "velocity_index"], columns="action",
+                                values="value")
+        assert (wide["extension"] <= wide["flexion"]).all()
+        # Torque grows with flexion angle in the synthetic data: so must the flexion limit.
+        by_angle = knee[knee["action"] == "flexion"].groupby("angle_index")["value"].mean()
+        assert by_angle.iloc[-1] > by_angle.iloc[0] + 30.0
+    # Mirrored knees give the same positive-flexion grids.
+    left = grids[(grids["joint"] == "knee") & (grids["side"] == "left")]["value"].to_numpy()
+    right = grids[(grids["joint"] == "knee") & (grids["side"] == "right")]["value"].to_numpy()
+    assert np.corrcoef(left, right)[0, 1] > 0.95
+    summary = pd.read_parquet(package / "samples_summary.parquet")
+    assert len(summary) == 5 and (summary["onnx_max_abs_diff_nm"] <= 1e-4).all()
+    assert (summary["fit_rmse_grid_nm"] <= summary["fit_max_abs_grid_nm"]).all()
+    onnx_bytes = (package / "knee_right_extension.onnx").read_bytes()
+    meta = ln.onnx_metadata(onnx_bytes)
+    assert (meta["joint"], meta["side"], meta["limit"], meta["package_version"]) == (
+        "knee", "right", "lower", "1.0.0")
+    row = summary[summary["onnx_file"] == "knee_right_extension.onnx"].iloc[0]
+    assert meta["angle_range_rad"] == f"{row['angle_lo']:.17g},{row['angle_hi']:.17g}"
+
+
+def test_identical_rerun_is_a_no_op_and_different_content_is_refused(published):
+    tmp, limits, receipt, package = published
+    before = (package / "manifest.json").read_bytes()
+    again = _run_script(tmp, limits, "again")
+    assert again["status"] == "unchanged"
+    assert (package / "manifest.json").read_bytes() == before  # first creation time kept
+    with pytest.raises(mp.PackageVersionConflict, match="1.0.0"):
+        _run_script(tmp, _limits(tmp / "models", seed=1), "conflict")
+    assert (package / "manifest.json").read_bytes() == before
+    mp.verify_package(package)
+    assert [p.name for p in package.parent.iterdir()] == ["1.0.0"]  # no staging left behind
+
+
+def test_verify_detects_tampering(published, tmp_path):
+    _, _, _, package = published
+    copy = tmp_path / "copy"
+    shutil.copytree(package, copy)
+    mp.verify_package(copy)
+    data = bytearray((copy / "grids.parquet").read_bytes())
+    data[len(data) // 2] ^= 0xFF
+    (copy / "grids.parquet").write_bytes(bytes(data))
+    with pytest.raises(mp.PackageIntegrityError, match="grids.parquet"):
+        mp.verify_package(copy)
+    shutil.copy(package / "grids.parquet", copy / "grids.parquet")
+    (copy / "notes.txt").write_text("extra")
+    with pytest.raises(mp.PackageIntegrityError, match="notes.txt"):
+        mp.verify_package(copy)
+
+
+def test_config_errors_are_clear():
+    with pytest.raises(ValueError, match="unknown key 'gird'"):
+        mp.resolve_limits_config({"gird": {}})
+    with pytest.raises(ValueError, match="grid.bins"):
+        mp.resolve_limits_config({"grid": {"bins": 3}})
+    resolved = mp.resolve_limits_config({"training": {"max_epochs": 7}})
+    assert resolved["training"]["max_epochs"] == 7 and resolved["grid"]["angle_bins"] == 29
+    assert resolved["training"]["hidden_lower"] == [10, 5]
+    with pytest.raises(ValueError, match="clip_id"):
+        mp.corpus_content_hash([pd.DataFrame({"path": ["a"]})])
+
+
+def test_pooled_mirrored_sides_give_one_model_per_limit():
+    from torquelimits import joint_coordinates as jc
+
+    limits = mp.resolve_limits_config({**_limits(Path("unused")), "pool_mirrored_sides": True,
+                                       "joints": {"knee": JOINTS["knee"]}})
+    coords, axes, _ = jc.joint_coordinate_table(_samples(1500), limits["joints"],
+                                                pool_mirrored_sides=True)
+    fitted = mp.fit_limit_models(coords, limits, "9", "pooled", axes)
+    assert [f.filename for f in fitted] == ["knee_pooled_flexion.onnx", "knee_pooled_extension.onnx"]
+    assert fitted[0].summary["n_samples"] == 2 * (1500 - 30)
+    meta = ln.onnx_metadata(fitted[0].onnx_bytes)
+    assert meta["skeleton_joints"] == "LeftLeg,RightLeg"
+    assert len(json.loads(meta["hinge_axes_segment_frame"])) == 2
+
+
+def test_name_and_version_fall_back_to_the_model_config(tmp_path):
+    limits = {k: v for k, v in _limits(tmp_path).items()
+              if k not in ("package_name", "package_version", "models_dir")}
+    limits["joints"] = {"hip": JOINTS["hip"]}
+    samples = _samples(1500)
+    manifests = [pd.DataFrame({"clip_id": ["c1"], "sha256": ["a" * 64]})]
+    with pytest.raises(ValueError, match="model.name"):
+        mp.build_and_publish(samples, manifests, limits, {"results": str(tmp_path)})
+    receipt = mp.build_and_publish(samples, manifests, limits,
+                                   {"results": str(tmp_path), "model": {"name": "m", "version": "2"}})
+    assert Path(receipt["path"]) == tmp_path / "models" / "m" / "2"
+    assert mp.verify_package(Path(receipt["path"]))["limits_config"]["package_version"] == "2"

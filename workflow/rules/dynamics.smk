@@ -1,0 +1,39 @@
+rule dynamics:
+    # Contact forces and joint torques for every frame of one shard of a corpus.
+    input:
+        manifest=f"{RESULTS}/{{corpus}}/manifest.parquet",
+        body=f"{RESULTS}/{{corpus}}/body/segments.parquet",
+    output:
+        samples=f"{RESULTS}/{{corpus}}/samples/shard{{shard}}.parquet",
+        clips=f"{RESULTS}/{{corpus}}/samples/shard{{shard}}_clips.parquet",
+        rejected=f"{RESULTS}/{{corpus}}/samples/shard{{shard}}_rejected.parquet",
+    params:
+        corpus=lambda w: CORPORA[w.corpus],
+        dynamics=config["dynamics"],
+        contacts=config["contacts"],
+        qp=config["qp"],
+        strict=config["strict"],
+    threads: 2
+    log:
+        f"{RESULTS}/logs/{{corpus}}/dynamics_shard{{shard}}.log",
+    benchmark:
+        f"{RESULTS}/benchmarks/{{corpus}}/dynamics_shard{{shard}}.tsv"
+    script:
+        "../../scripts/dynamics.py"
+
+
+rule clip_summary:
+    # Per-clip residuals and contact fractions of all shards, plus every rejected clip.
+    input:
+        clips=lambda w: expand(f"{RESULTS}/{w.corpus}/samples/shard{{s}}_clips.parquet", s=corpus_shards(w.corpus)),
+        rejected=lambda w: expand(
+            f"{RESULTS}/{w.corpus}/samples/shard{{s}}_rejected.parquet", s=corpus_shards(w.corpus)
+        ),
+        manifest_rejected=f"{RESULTS}/{{corpus}}/rejected_clips.parquet",
+    output:
+        summary=f"{RESULTS}/{{corpus}}/clip_summary.parquet",
+        rejected=f"{RESULTS}/{{corpus}}/all_rejected_clips.parquet",
+    log:
+        f"{RESULTS}/logs/{{corpus}}/clip_summary.log",
+    script:
+        "../../scripts/clip_summary.py"

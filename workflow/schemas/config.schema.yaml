@@ -1,0 +1,68 @@
+$schema: "https://json-schema.org/draft/2020-12/schema"
+description: Configuration of the torquelimits workflow (config.yaml).
+type: object
+additionalProperties: false
+required: [results, strict, demo, corpora, body, dynamics, contacts, qp, limits, model]
+properties:
+  results:
+    type: string
+    description: Folder below which every output is written.
+  strict:
+    type: boolean
+    description: A bad clip fails the run (true) or is listed in the rejected-clips table (false).
+  demo:
+    type: object
+    additionalProperties: false
+    required: [path, seed, frame_rate, duration_s]
+    properties:
+      path: {type: string, description: Where the demo corpus is generated.}
+      seed: {type: integer, minimum: 0}
+      frame_rate: {type: number, exclusiveMinimum: 0, maximum: 1000}
+      duration_s: {type: number, minimum: 4, maximum: 60, description: Length of each demo clip (s).}
+  corpora:
+    type: array
+    minItems: 1
+    items:
+      type: object
+      additionalProperties: false
+      required: [name, path, format, shards]
+      properties:
+        name: {type: string, pattern: "^[A-Za-z0-9_-]+$"}
+        path: {type: string}
+        format: {enum: [bvh, amass]}
+        length_unit: {type: number, exclusiveMinimum: 0, default: 1.0, description: m per file length unit (BVH).}
+        up_axis: {enum: [y, z], default: y}
+        frame_rate: {type: [number, "null"], exclusiveMinimum: 0, default: null}
+        drop_first_frame: {enum: [auto, true, false], default: auto}
+        body_model: {type: [string, "null"], default: null, description: SMPL-family model file (AMASS).}
+        subjects: {type: [string, "null"], default: null, description: "CSV: subject,height_m,mass_kg,gender."}
+        shards: {type: integer, minimum: 1, maximum: 10000}
+  dynamics:
+    type: object
+    additionalProperties: false
+    required: [cutoff_hz, gravity]
+    properties:
+      cutoff_hz: {type: [number, "null"], exclusiveMinimum: 0, description: Zero-phase low-pass cutoff (Hz); null = unfiltered.}
+      filter_order: {type: integer, minimum: 1, maximum: 8, description: Butterworth order of one pass (the zero-phase filter doubles it).}
+      gravity: {type: number, exclusiveMinimum: 0, description: m/s^2, acting along -Z.}
+  contacts:
+    type: object
+    additionalProperties: false
+    required: [height_tol, speed_tol, mu, sides]
+    properties:
+      height_tol: {type: number, exclusiveMinimum: 0, description: m above the clip's ground height.}
+      speed_tol: {type: number, exclusiveMinimum: 0, description: m/s.}
+      mu: {type: number, exclusiveMinimum: 0, description: Friction coefficient.}
+      sides: {type: integer, minimum: 3, description: Sides of the friction pyramid.}
+      ground_percentile: {type: number, minimum: 0, maximum: 50, description: Percentile of the per-frame lowest point taken as the ground.}
+  qp:
+    type: object
+    additionalProperties: false
+    required: [solver, eps, batch]
+    properties:
+      solver: {enum: [daqp, osqp, qpoases, proxqp], description: CasADi conic plugin.}
+      eps: {type: number, exclusiveMinimum: 0, description: Regulariser weight of ||lambda||^2.}
+      batch: {type: integer, minimum: 1, description: Frames per mapped CasADi call.}
+      solver_options: {type: [object, "null"], default: null, description: Options passed to the plugin (null = module defaults).}
+      force_tol: {type: number, exclusiveMinimum: 0, description: Largest certified force error (N) of a solved frame.}
+      infeasible_rtol: {type: number, minimum: 0, description: Unexplained share of the root wrench above which a frame is infeasible.}
