@@ -11,27 +11,35 @@ No ``from __future__`` import: Snakemake prepends a preamble to this file.
 """
 
 import json
+import logging
 from pathlib import Path
 
 import pandas as pd
 import torch
 
-from torquelimits.model_package import build_and_publish
+from torquelimits.joint_coordinates import REQUIRED_COLUMNS, parse_joint_config
+from torquelimits.model_package import build_and_publish, resolve_limits_config
 
 
 def main(snakemake) -> None:  # noqa: ANN001 - the object Snakemake injects
+    logging.basicConfig(filename=snakemake.log[0], level=logging.INFO, format="%(asctime)s %(message)s")
     torch.set_num_threads(1)  # one thread per process: determinism and a fair share of the CPU
     samples_files = [Path(p) for p in snakemake.input.samples]
     manifest_files = [Path(p) for p in snakemake.input.manifests]
     if not samples_files:
         raise ValueError("build_limits: snakemake.input.samples is empty")
-    samples = pd.concat([pd.read_parquet(p) for p in samples_files], ignore_index=True)
+    # Only the modelled joints' rows and the columns the limits use: memory scales with those.
+    joints = sorted({name for spec in parse_joint_config(resolve_limits_config(snakemake.params.limits)["joints"])
+                     for name in spec.sides.values()})
+    samples = pd.concat([pd.read_parquet(p, columns=list(REQUIRED_COLUMNS), filters=[("joint", "in", joints)])
+                         for p in samples_files], ignore_index=True)
     manifests = [pd.read_parquet(p) for p in manifest_files]
     receipt = build_and_publish(samples, manifests, dict(snakemake.params.limits),
                                 dict(snakemake.params.config), input_files=samples_files)
     out = Path(snakemake.output.receipt)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(receipt, indent=2, sort_keys=True) + "\n", encoding="utf-8")
+    logging.info("limits from %d samples rows: %s", len(samples), json.dumps(receipt, sort_keys=True))
 
 
 if "snakemake" in globals():  # run by Snakemake's script directive

@@ -26,3 +26,17 @@ def cmu_walk(shared_dir: Path) -> Path:
     if not path.is_file():
         pytest.skip(f"{path} not found")
     return path
+
+
+@pytest.fixture(scope="session")
+def anny_cmu_body():
+    """Build an Anny body on a CMU skeleton (the first build on a machine takes about a minute)."""
+    from torquelimits.anny_body import anny_body_mesh, fit_anny_phenotype
+    from torquelimits.body import CMU_ANNY_SEGMENT_MAP, build_body_model
+
+    def build(skeleton, height=None, mass=None):
+        phenotype = fit_anny_phenotype(skeleton, height=height, mass=mass)
+        model, _ = build_body_model(anny_body_mesh(phenotype), skeleton, CMU_ANNY_SEGMENT_MAP, subject="cmu")
+        return model
+
+    return build

@@ -12,17 +12,39 @@ from torquelimits.motion import Skeleton
 RHO = 985.0
 
 
+def grid_box(extents, divisions):
+    """Closed box surface centred at the origin with ``divisions[k]`` equal steps along axis k."""
+    ext = np.asarray(extents, float)
+    ticks = [np.linspace(-e / 2, e / 2, n + 1) for e, n in zip(ext, divisions)]
+    vertices, faces, base = [], [], 0
+    for axis in range(3):
+        u, v = [k for k in range(3) if k != axis]
+        gu, gv = np.meshgrid(ticks[u], ticks[v], indexing="ij")
+        for side in (-1.0, 1.0):
+            p = np.zeros(gu.shape + (3,))
+            p[..., u], p[..., v], p[..., axis] = gu, gv, side * ext[axis] / 2
+            idx = np.arange(gu.size).reshape(gu.shape)
+            a, b, c, d = idx[:-1, :-1], idx[1:, :-1], idx[1:, 1:], idx[:-1, 1:]
+            tris = np.concatenate([np.stack([a, b, c], -1).reshape(-1, 3), np.stack([a, c, d], -1).reshape(-1, 3)])
+            pts = p.reshape(-1, 3)
+            if np.cross(pts[tris[0, 1]] - pts[tris[0, 0]], pts[tris[0, 2]] - pts[tris[0, 0]])[axis] * side < 0:
+                tris = tris[:, ::-1]
+            vertices.append(pts)
+            faces.append(tris + base)
+            base += len(pts)
+    return trimesh.Trimesh(np.concatenate(vertices), np.concatenate(faces), process=True)
+
+
 def bar_mesh():
-    """A 0.1 x 0.1 x 0.8 m bar hanging from the origin, skinned to two bones split at z = -0.4."""
-    bar = trimesh.creation.box(extents=[0.1, 0.1, 0.8])
+    """A 0.1 x 0.1 x 0.8 m bar hanging from the origin, skinned to two bones split at z = -0.4.
+
+    Nine vertex rows along the bar, symmetric about the cut and none on it, so the nearest-vertex
+    labelling of the interior splits it exactly at the plane; 4 mm voxels tile it exactly.
+    """
+    bar = grid_box([0.1, 0.1, 0.8], [2, 2, 9])
     bar.apply_translation([0, 0, -0.4])
-    for _ in range(3):
-        bar = bar.subdivide()
-    z = bar.vertices[:, 2]
-    lower = (z < -0.4 - 1e-9).astype(float)
-    # Vertices on the cut plane belong to both; the face vote then follows the other vertices.
+    lower = (bar.vertices[:, 2] < -0.4).astype(float)
     weights = np.column_stack([1 - lower, lower])
-    weights[np.abs(z + 0.4) < 1e-9] = 0.5
     return BodyMesh(bar.vertices, bar.faces, weights, ("Top", "Bottom"),
                     np.array([[0, 0, 0], [0, 0, -0.4]], float), source="bar")
 
@@ -48,7 +70,7 @@ def test_bar_matching_skeleton_gives_textbook_halves():
     np.testing.assert_allclose(model.com, [[0, 0, -0.2], [0, 0, -0.2]], atol=1e-12)
     expected = half / 12 * np.diag([0.01 + 0.16, 0.01 + 0.16, 0.02])
     np.testing.assert_allclose(model.inertia[0], expected, rtol=1e-9, atol=1e-15)
-    np.testing.assert_allclose(report.attrs["cap_factor"], 1.0, rtol=1e-12)
+    np.testing.assert_allclose(report.attrs["volume_factor"], 1.0, rtol=1e-12)
     np.testing.assert_allclose(report["length_ratio"].iloc[0], 1.0)
 
 
@@ -107,43 +129,82 @@ def test_parquet_round_trip(tmp_path):
 
 
 @pytest.fixture(scope="module")
-def anny_adult(tmp_path_factory, cmu_walk):
+def cmu_skeleton(cmu_walk):
+    from torquelimits.corpus import read_clip
+
+    return read_clip(cmu_walk, dict(format="bvh", length_unit=0.056444, up_axis="y")).skeleton
+
+
+@pytest.fixture(scope="module")
+def anny_adult(tmp_path_factory, cmu_skeleton):
     pytest.importorskip("anny")
     from torquelimits.anny_body import anny_body_mesh, fit_anny_phenotype
-    from torquelimits.bvh import read_bvh
 
-    skeleton = read_bvh(cmu_walk, length_unit=0.056444, up_axis="y").skeleton
     cache = tmp_path_factory.mktemp("anny_bodies")
     phenotype = fit_anny_phenotype(height=1.75, gender=0.0)
     mesh = anny_body_mesh(phenotype, cache)
-    return mesh, skeleton, build_body_model(mesh, skeleton, CMU_ANNY_SEGMENT_MAP, density=RHO, subject="02")
+    return mesh, cmu_skeleton, build_body_model(mesh, cmu_skeleton, CMU_ANNY_SEGMENT_MAP, density=RHO,
+                                                subject="02")
 
 
 def test_anny_adult_plausible(anny_adult):
     mesh, skeleton, (model, report) = anny_adult
     assert abs(mesh.height - 1.75) < 0.005
-    # Total mass = mesh volume x density, exactly (merging drops nothing).
+    # Total mass = mesh volume x density, exactly (merging drops nothing, the voxel partition
+    # is scaled to the exact volume by a factor that is only the discretisation error).
     volume = trimesh.triangles.mass_properties(mesh.vertices[mesh.faces]).volume
     np.testing.assert_allclose(model.total_mass, RHO * volume, rtol=1e-9)
+    assert abs(report.attrs["volume_factor"] - 1) < 0.01
     # An average-build adult male of 1.75 m: BMI in the normal-to-overweight band.
     assert 18.5 < model.bmi < 30
     frac = dict(zip(model.names, model.mass / model.total_mass))
-    # de Leva 1996 (male): thigh 14.16 %, shank 4.33 %, foot 1.37 %. Tolerance: segment
-    # boundaries by skinning weight are not de Leva's bony landmarks, and the junction caps
-    # shift mass between neighbours, so allow ±3, ±1.5 and ±0.6 points.
+    # de Leva 1996 (male): thigh 14.16 %, shank 4.33 %, foot 1.37 %, upper arm 2.71 %. The
+    # tolerances: segment boundaries follow the skinning weights (anny puts the buttock and
+    # the groin in the pelvis, so the thigh is light), not de Leva's bony landmarks: ±3, ±1,
+    # ±0.5 and ±1.5 points.
     assert abs(frac["LeftUpLeg"] - 0.1416) < 0.03
-    assert abs(frac["LeftLeg"] - 0.0433) < 0.015
-    assert abs(frac["LeftFoot"] + frac["LeftToeBase"] - 0.0137) < 0.006
+    assert abs(frac["LeftLeg"] - 0.0433) < 0.01
+    assert abs(frac["LeftFoot"] + frac["LeftToeBase"] - 0.0137) < 0.005
+    assert abs(frac["LeftArm"] - 0.0271) < 0.015
     for j in range(len(model.names)):
         if model.mass[j] > 0:
             i1, i2, i3 = np.linalg.eigvalsh(model.inertia[j])
             assert i1 > 0 and i1 + i2 >= i3 * (1 - 1e-9), model.names[j]
-    # Contact points: heel behind the ball on the sole, the sole near the ground.
-    heel, medial, lateral = model.contact_points["LeftFoot"]
     assert set(model.contact_points) >= {"LeftFoot", "RightFoot", "LeftToeBase", "RightToeBase",
                                         "LeftHand", "RightHand"}
-    assert np.linalg.norm(medial - heel) > 0.05
     assert report["length_ratio"].notna().sum() > 15
+
+
+def test_contact_points_mirror_and_sit_on_the_sole(anny_adult):
+    mesh, skeleton, (model, _) = anny_adult
+    mirror = np.array([-1.0, 1.0, 1.0])  # the CMU rest skeleton's sagittal plane is x = 0
+    for left, right in (("LeftFoot", "RightFoot"), ("LeftToeBase", "RightToeBase"), ("LeftHand", "RightHand")):
+        np.testing.assert_allclose(model.contact_points[left], model.contact_points[right] * mirror, atol=0.01)
+    heel, medial, lateral = model.contact_points["LeftFoot"]
+    toe = model.contact_points["LeftToeBase"][0] + skeleton.offsets[skeleton.index("LeftToeBase")]
+    # The rest skeleton faces -Y: heel behind the ankle, balls ahead of it by most of the foot
+    # bone, toe tip ahead of the balls, medial ball toward the midline (-x for the left foot).
+    bone = -skeleton.offsets[skeleton.index("LeftToeBase"), 1]
+    assert heel[1] > 0.02 and medial[1] < -0.6 * bone and lateral[1] < -0.6 * bone
+    assert toe[1] < min(medial[1], lateral[1]) and medial[0] < lateral[0]
+    # All sole points within 1 cm of the foot's lowest point at rest (the sole is level).
+    sole = np.array([heel, medial, lateral, toe])[:, 2]
+    assert sole.max() - sole.min() < 0.01
+    # and below the ankle by a plausible ankle height (5-12 cm).
+    assert 0.05 < -sole.mean() < 0.12
+
+
+def test_leg_length_fit_matches_drillis_contini(cmu_skeleton):
+    pytest.importorskip("anny")
+    from torquelimits.anny_body import (LEG_LENGTH_PER_STATURE, anny_body_mesh, fit_anny_phenotype,
+                                        mesh_leg_length, skeleton_leg_length)
+
+    leg = skeleton_leg_length(cmu_skeleton)
+    assert 0.83 < leg < 0.85  # CMU 02: thigh 0.428 m + shank 0.409 m (mean of both sides)
+    mesh = anny_body_mesh(fit_anny_phenotype(cmu_skeleton, gender=0.0))
+    np.testing.assert_allclose(mesh_leg_length(mesh), leg, rtol=1e-3)
+    # Independent check: Drillis & Contini's proportions (Winter 2009): thigh + shank = 0.491 H.
+    np.testing.assert_allclose(mesh.height, leg / LEG_LENGTH_PER_STATURE, rtol=0.03)
 
 
 def test_skeleton_bone_unknown_to_map(anny_adult):

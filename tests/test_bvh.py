@@ -120,7 +120,7 @@ def test_truncated_file_is_named(tmp_path):
     with pytest.raises(BVHError, match=r"cut.bvh: truncated: header says 40 frames, file has 35"):
         read_bvh(path)
     path = _write_text(tmp_path, "\n".join(lines[:12]) + "\n", "cut2.bvh")
-    with pytest.raises(BVHError, match=r"cut2.bvh: broken hierarchy"):
+    with pytest.raises(BVHError, match=r"cut2.bvh: no MOTION block \(truncated file\?\)"):
         read_bvh(path)
 
 
@@ -142,6 +142,14 @@ def test_broken_hierarchy_is_named(tmp_path):
     text = good.read_text().replace("}\nMOTION", "MOTION")
     with pytest.raises(BVHError, match="unclosed joint block"):
         read_bvh(_write_text(tmp_path, text, "b2.bvh"))
+
+
+def test_non_numeric_values_are_named(tmp_path):
+    good = tmp_path / "good.bvh"
+    write_bvh(small_motion(), good)
+    text = good.read_text().replace("\n0.", "\nabc 0.", 1)
+    with pytest.raises(BVHError, match="bad.bvh: non-numeric values in the MOTION block"):
+        read_bvh(_write_text(tmp_path, text))
 
 
 def test_nan_values_are_named(tmp_path):

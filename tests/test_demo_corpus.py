@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 import pytest
+from scipy.spatial.transform import Rotation
 
 from torquelimits.bvh import read_bvh
 from torquelimits.demo_corpus import (CMU_LENGTH_UNIT, DemoCorpusError, Subject, make_clip,
@@ -113,6 +114,59 @@ def test_feet_do_not_go_through_the_ground(corpus):
             points = _foot_points(_clip(corpus, subject, clip))
             lowest = min(points[s][..., 2].min() for s in points)
             assert lowest > -0.01, f"{subject}_{clip}: a toe goes {-lowest:.3f} m below the ground"
+
+
+def test_no_body_part_goes_through_the_ground(corpus):
+    # Every joint and End Site (hands and head included) stays above the ground, within 1 cm
+    # (the touchdown of a falling foot is resolved to the frame, not below it).
+    for subject in ("demo1", "demo2"):
+        for clip in ("walk", "run", "jump", "squat", "crouch"):
+            motion = _clip(corpus, subject, clip)
+            pos, tips = _world(motion)
+            # End Sites exist only for leaf joints (NaN elsewhere): those columns are skipped.
+            heights = np.concatenate([pos[..., 2], np.where(np.isnan(tips[..., 2]), np.inf, tips[..., 2])], axis=1)
+            lowest = heights.min(axis=0)
+            worst = int(np.argmin(lowest))
+            name = motion.skeleton.names[worst % motion.skeleton.n_joints]
+            assert lowest[worst] > -0.01, f"{subject}_{clip}: {name} goes {-lowest[worst]:.3f} m below the ground"
+
+
+def _angular_accelerations(motion):
+    """(T-2, J) norm of each joint's angular acceleration relative to its parent, rad/s²,
+    from finite differences of the written local rotations."""
+    n, j = motion.rotations.shape[:2]
+    q = motion.rotations
+    prev, nxt = Rotation.from_quat(q[:-1].reshape(-1, 4)), Rotation.from_quat(q[1:].reshape(-1, 4))
+    omega = (prev.inv() * nxt).as_rotvec().reshape(n - 1, j, 3) * RATE  # local-frame rate, rad/s
+    return np.linalg.norm(np.diff(omega, axis=0), axis=2) * RATE
+
+
+@pytest.mark.parametrize("clip", ["walk", "squat", "crouch"])
+def test_joint_motion_is_smooth(corpus, clip):
+    # The dynamics stage differentiates joint angles twice, so they must be smooth: joint
+    # angular accelerations in normal walking stay within about ±200 rad/s² (swing-phase knee
+    # and ankle, Winter 2009 normative data); the slow squat and crouch far below that. A
+    # velocity jump of 0.1 rad/s in one frame alone would show as 0.1 * 120 = 12 rad/s².
+    for subject in ("demo1", "demo2"):
+        motion = _clip(corpus, subject, clip)
+        acc = _angular_accelerations(motion)
+        worst = np.unravel_index(np.argmax(acc), acc.shape)
+        assert acc.max() < 200.0, (f"{subject}_{clip}: {motion.skeleton.names[worst[1]]} at frame "
+                                   f"{worst[0] + 1}: {acc.max():.0f} rad/s²")
+
+
+@pytest.mark.parametrize("clip", ["run", "jump"])
+def test_fast_motions_are_continuous_in_velocity(corpus, clip):
+    # Running and jumping are C1: the angular velocity of no joint changes by more than a
+    # bounded acceleration between frames. Impact-free running joint accelerations reach a few
+    # hundred rad/s² (foot at touchdown); 600 rad/s² is 5 rad/s per frame at 120 Hz, far below
+    # what a velocity discontinuity at touchdown or toe-off (tens of rad/s) would give.
+    for subject in ("demo1", "demo2"):
+        motion = _clip(corpus, subject, clip)
+        acc = _angular_accelerations(motion)
+        worst = np.unravel_index(np.argmax(acc), acc.shape)
+        assert acc.max() < 600.0, (f"{subject}_{clip}: {motion.skeleton.names[worst[1]]} at frame "
+                                   f"{worst[0] + 1}: {acc.max():.0f} rad/s²")
 
 
 def _flight_frames(motion, clearance=0.02):

@@ -51,7 +51,8 @@ def test_input_normalisation_and_architecture():
     assert widths == [10, 5, 1]
     assert sum(isinstance(m, torch.nn.Tanh) for m in model.body) == 2
     x = torch.rand(7, 2)
-    torch.testing.assert_close(model(x), model.normalised(x) * 2.0 + 3.0)
+    torch.testing.assert_close(model(x), (model.normalised(x) * 2.0 + 3.0).float())
+    assert model(x).dtype == torch.float32 and model.normalised(x).dtype == torch.float64
 
 
 def test_same_seed_gives_identical_onnx_bytes_and_other_seed_differs():

@@ -1,12 +1,13 @@
-"""Mass properties against textbook solids, an independent tetrahedral integration, and frame changes."""
+"""Mass properties against textbook solids, an independent tetrahedral integration, frame changes,
+and the voxel partition of a solid's interior against analytic parts and exact whole meshes."""
 
 import numpy as np
 import pytest
 import trimesh
 
 from torquelimits.mass_properties import (
-    MeshError, cap_parts, combine, linear_transform, mesh_mass_properties, principal_moments,
-    rotate_inertia, shift_inertia)
+    MeshError, interior_voxels, linear_transform, mesh_mass_properties, principal_moments,
+    rotate_inertia, shift_inertia, voxel_mass_properties)
 
 RHO = 985.0
 
@@ -96,21 +97,95 @@ def test_stretch_matches_stretched_mesh():
     np.testing.assert_allclose(moved.inertia, direct.inertia, rtol=1e-9, atol=1e-14)
 
 
-def test_capped_halves_add_up_and_match_half_solids():
-    box = trimesh.creation.box(extents=[0.2, 0.2, 0.4])
-    box = box.subdivide().subdivide()
-    centres = box.triangles_center
-    part = (centres[:, 2] > 1e-9).astype(int)
-    vertices, part_faces = cap_parts(box.vertices, box.faces, part, 2)
-    halves = [mesh_mass_properties(vertices, f, RHO, f"half {k}") for k, f in enumerate(part_faces)]
-    whole = mesh_mass_properties(box.vertices, box.faces, RHO)
-    total = combine(halves)
-    np.testing.assert_allclose(total.mass, whole.mass, rtol=1e-12)
-    np.testing.assert_allclose(total.inertia, whole.inertia, rtol=1e-9, atol=1e-14)
-    # A planar cut is capped exactly: each half is the 0.2 x 0.2 x 0.2 box.
-    np.testing.assert_allclose(halves[1].mass, RHO * 0.008, rtol=1e-12)
-    np.testing.assert_allclose(halves[1].com, [0, 0, 0.1], atol=1e-12)
-    np.testing.assert_allclose(np.diag(halves[1].inertia), RHO * 0.008 * 0.08 / 12, rtol=1e-9)
+def grid_box(extents, divisions):
+    """Closed box surface centred at the origin with ``divisions[k]`` equal steps along axis k."""
+    ext = np.asarray(extents, float)
+    ticks = [np.linspace(-e / 2, e / 2, n + 1) for e, n in zip(ext, divisions)]
+    vertices, faces = [], []
+    for axis in range(3):
+        u, v = [k for k in range(3) if k != axis]
+        gu, gv = np.meshgrid(ticks[u], ticks[v], indexing="ij")
+        for side in (-1.0, 1.0):
+            p = np.zeros(gu.shape + (3,))
+            p[..., u], p[..., v], p[..., axis] = gu, gv, side * ext[axis] / 2
+            base = sum(len(x) for x in vertices)
+            idx = base + np.arange(gu.size).reshape(gu.shape)
+            a, b, c, d = idx[:-1, :-1], idx[1:, :-1], idx[1:, 1:], idx[:-1, 1:]
+            tris = np.concatenate([np.stack([a, b, c], -1).reshape(-1, 3), np.stack([a, c, d], -1).reshape(-1, 3)])
+            pts = p.reshape(-1, 3)
+            t = tris[0] - base
+            normal = np.cross(pts[t[1]] - pts[t[0]], pts[t[2]] - pts[t[0]])
+            if normal[axis] * side < 0:
+                tris = tris[:, ::-1]
+            vertices.append(pts)
+            faces.append(tris)
+    mesh = trimesh.Trimesh(np.concatenate(vertices), np.concatenate(faces), process=True)
+    assert mesh.is_watertight and mesh.volume > 0
+    return mesh
+
+
+def test_interior_voxels_fill_a_grid_aligned_box_exactly():
+    box = trimesh.creation.box(extents=[0.2, 0.3, 0.4]).subdivide()
+    box.apply_translation([0.1, 0.15, 0.2])  # faces on the voxel boundaries min + k * pitch
+    centres = interior_voxels(box.vertices, box.faces, 0.01)
+    assert len(centres) == 20 * 30 * 40
+    np.testing.assert_allclose(centres.mean(0), [0.1, 0.15, 0.2], atol=1e-12)
+
+
+def test_box_split_in_two_is_exact():
+    # No vertex row on the cut z = 0 and rows symmetric about it: every interior point with
+    # z > 0 has its nearest surface vertex at z > 0, so the nearest-vertex split is the plane.
+    box = grid_box([0.2, 0.2, 0.4], [4, 4, 5])
+    labels = (box.vertices[:, 2] > 0).astype(int)
+    parts, factor, n = voxel_mass_properties(box.vertices, box.faces, labels, 2, RHO, pitch=0.01)
+    assert n == 20 * 20 * 40
+    np.testing.assert_allclose(factor, 1.0, rtol=1e-12)
+    half = RHO * 0.2 * 0.2 * 0.2
+    for part, z in zip(parts, (-0.1, 0.1)):
+        np.testing.assert_allclose(part.mass, half, rtol=1e-12)
+        np.testing.assert_allclose(part.com, [0, 0, z], atol=1e-12)
+        # Cubes with their own inertia tile the half box: the textbook tensor, exactly.
+        np.testing.assert_allclose(part.inertia, half / 12 * np.diag([0.08, 0.08, 0.08]), rtol=1e-9, atol=1e-15)
+
+
+def test_sphere_in_three_wedges():
+    # A UV sphere whose meridians lie midway between the wedge planes (0°, 120°, 240°): the
+    # vertex set is mirror-symmetric about each plane, so the nearest-vertex labelling is the
+    # wedge except next to the poles. The tolerances are the voxel discretisation (25 voxels
+    # per radius) and the sphere's faceting.
+    r = 0.1
+    sphere = trimesh.creation.uv_sphere(radius=r, count=[24, 24])  # meridians every 7.5°
+    sphere.apply_transform(trimesh.transformations.rotation_matrix(np.radians(3.75), [0, 0, 1]))
+    azimuth = np.mod(np.arctan2(sphere.vertices[:, 1], sphere.vertices[:, 0]), 2 * np.pi)
+    labels = np.minimum((azimuth // (2 * np.pi / 3)).astype(int), 2)
+    parts, factor, _ = voxel_mass_properties(sphere.vertices, sphere.faces, labels, 3, RHO, pitch=0.004)
+    whole = mesh_mass_properties(sphere.vertices, sphere.faces, RHO)
+    assert abs(factor - 1) < 0.01
+    np.testing.assert_allclose(sum(p.mass for p in parts), whole.mass, rtol=1e-12)
+    # Centroid of a spherical wedge of dihedral angle 2a: 3 pi r / 16 * sin(a) / a from the axis.
+    a = np.pi / 3
+    distance = 3 * np.pi * r / 16 * np.sin(a) / a
+    for k, part in enumerate(parts):
+        np.testing.assert_allclose(part.mass, whole.mass / 3, rtol=3e-3)
+        mid = (2 * k + 1) * np.pi / 3
+        np.testing.assert_allclose(part.com, distance * np.array([np.cos(mid), np.sin(mid), 0]), atol=0.01 * r)
+    # The wedges add up to the sphere's inertia (the parallel-axis sum of exact parts).
+    total = sum(shift_inertia(p.inertia, p.mass, whole.com - p.com) for p in parts)
+    np.testing.assert_allclose(total, whole.inertia, rtol=5e-3, atol=5e-3 * whole.inertia.max())
+
+
+def test_voxels_match_exact_whole_mesh():
+    capsule = trimesh.creation.capsule(radius=0.05, height=0.3)
+    capsule.apply_transform(trimesh.transformations.random_rotation_matrix(np.random.default_rng(3).random(3)))
+    capsule.apply_translation([0.3, -0.2, 1.0])
+    exact = mesh_mass_properties(capsule.vertices, capsule.faces, RHO)
+    parts, factor, _ = voxel_mass_properties(capsule.vertices, capsule.faces, np.zeros(len(capsule.vertices), int),
+                                             1, RHO, pitch=0.004)
+    # Discretisation at 12 voxels per radius: volume ~1 %, COM well under a voxel, inertia ~1 %.
+    assert abs(factor - 1) < 0.02
+    np.testing.assert_allclose(parts[0].mass, exact.mass, rtol=1e-12)
+    np.testing.assert_allclose(parts[0].com, exact.com, atol=1e-3)
+    np.testing.assert_allclose(parts[0].inertia, exact.inertia, rtol=0.02, atol=0.01 * np.abs(exact.inertia).max())
 
 
 def test_open_mesh_is_rejected_with_its_name():
@@ -119,3 +194,6 @@ def test_open_mesh_is_rejected_with_its_name():
         mesh_mass_properties(box.vertices, box.faces[:-1], RHO, name="left thigh")
     with pytest.raises(MeshError, match="inside-out"):
         mesh_mass_properties(box.vertices, box.faces[:, ::-1], RHO, name="flipped")
+    with pytest.raises(MeshError, match="left thigh.*not closed"):
+        voxel_mass_properties(box.vertices, box.faces[:-1], np.zeros(len(box.vertices), int), 1, RHO,
+                              pitch=0.1, name="left thigh")

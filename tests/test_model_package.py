@@ -59,7 +59,7 @@ def _run_script(tmp: Path, limits: dict, tag: str) -> dict:
         input=SimpleNamespace(samples=[str(tmp / "samples.parquet")],
                               manifests=[str(tmp / "manifest.parquet")]),
         params=SimpleNamespace(limits=limits, config={"limits": limits, "body": {"density": 1000}}),
-        output=SimpleNamespace(receipt=str(receipt)))
+        output=SimpleNamespace(receipt=str(receipt)), log=[str(tmp / "limits.log")])
     runpy.run_path(str(SCRIPT), init_globals={"snakemake": snakemake})
     return json.loads(receipt.read_text())
 

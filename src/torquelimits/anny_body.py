@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from torquelimits.body import DEFAULT_DENSITY, BodyMesh, BodyModelError
-from torquelimits.motion import Skeleton, forward_kinematics
+from torquelimits.motion import Skeleton
 
 #: Default phenotype: a young adult of average build, gender-neutral.
 DEFAULT_PHENOTYPE: dict[str, float] = dict(gender=0.5, age=2 / 3, muscle=0.5, weight=0.5,
@@ -118,18 +118,29 @@ def anny_body_mesh(phenotype: Mapping[str, float] | None = None, cache_dir: str 
                     source=f"anny {ANNY_RIG} {full}")
 
 
-def skeleton_hip_height(skeleton: Skeleton, hips: tuple[str, str] = ("LeftUpLeg", "RightUpLeg")) -> float:
-    """Height of the hip joints above the lowest joint or End Site of the rest pose, m."""
-    identity = np.tile([0.0, 0.0, 0.0, 1.0], (1, skeleton.n_joints, 1))
-    positions, orientations = forward_kinematics(skeleton, np.zeros((1, 3)), identity)
-    tips = positions[0] + np.einsum("jab,jb->ja", orientations[0], skeleton.end_offsets)
-    lowest = min(positions[0, :, 2].min(), tips[:, 2].min())
-    return float(np.mean([positions[0, skeleton.index(h), 2] for h in hips]) - lowest)
+#: Leg chains (hip, knee, ankle joints) of the CMU skeleton and of the anny ``cmu_mb`` rig.
+LEG_CHAINS = (("LeftUpLeg", "LeftLeg", "LeftFoot"), ("RightUpLeg", "RightLeg", "RightFoot"))
+#: Thigh plus shank length as a fraction of stature, Drillis & Contini (1966) as tabulated by
+#: Winter (2009, Fig. 4.1): hip 0.530 H, ankle 0.039 H above the floor.
+LEG_LENGTH_PER_STATURE = 0.530 - 0.039
 
 
-def _mesh_hip_height(mesh: BodyMesh) -> float:
-    hips = [mesh.segment_names.index(h) for h in ("LeftUpLeg", "RightUpLeg")]
-    return float(mesh.joints[hips, 2].mean() - mesh.vertices[np.unique(mesh.faces), 2].min())
+def skeleton_leg_length(skeleton: Skeleton, chains=LEG_CHAINS) -> float:
+    """Thigh plus shank length, hip to knee to ankle joint, mean of both legs, m.
+
+    Joint-to-joint lengths do not depend on the rest pose: CMU's rest pose spreads the legs by
+    about 20°, so the vertical hip height of the rest skeleton is ~2 % short of the leg.
+    """
+    lengths = [np.linalg.norm(skeleton.offsets[skeleton.index(knee)])
+               + np.linalg.norm(skeleton.offsets[skeleton.index(ankle)]) for _, knee, ankle in chains]
+    return float(np.mean(lengths))
+
+
+def mesh_leg_length(mesh: BodyMesh, chains=LEG_CHAINS) -> float:
+    """The same length measured between the joints of a body mesh's rig, m."""
+    j = {name: mesh.joints[k] for k, name in enumerate(mesh.segment_names)}
+    return float(np.mean([np.linalg.norm(j[knee] - j[hip]) + np.linalg.norm(j[ankle] - j[knee])
+                          for hip, knee, ankle in chains]))
 
 
 def _bisect(target: float, measure, low: float = 0.0, high: float = 1.0, iterations: int = 18) -> float:
@@ -154,11 +165,19 @@ def fit_anny_phenotype(skeleton: Skeleton | None = None, height: float | None = 
     """Phenotype of a subject from its stature and mass, or from its skeleton.
 
     Decision: with ``height`` (m) the anny height parameter is bisected until the mesh stature
-    matches it; without it, until the mesh's hip height (hip joint above the sole) matches the
-    skeleton's (:func:`skeleton_hip_height`): mocap leg lengths are reliable, whereas the CMU
-    head End Site is not the top of the head, so stature cannot be read off the skeleton. With
-    ``mass`` (kg) the anny weight parameter is then bisected until volume × density matches.
-    Intermediate bodies are not cached (only the final one is, by the caller).
+    matches it; without it, until the mesh's leg length (hip to knee to ankle joint,
+    :func:`mesh_leg_length`) matches the skeleton's (:func:`skeleton_leg_length`): mocap leg
+    lengths are reliable, whereas the CMU head End Site is not the top of the head and the
+    skeleton has no sole, so stature cannot be read off it. Joint-to-joint lengths compare like
+    with like; the earlier rule, the rest skeleton's vertical hip height against the mesh's hip
+    joint above its sole, was biased short (1.59 m for CMU 02): CMU's rest pose spreads the legs
+    by ~20° and the skeleton's lowest point (the toe joint) is not the sole. For CMU 02 the leg
+    is 0.838 m, which gives an anny body of 1.72 m (01: 0.835 m, 1.72 m); Drillis and Contini's
+    proportion (thigh + shank = 0.491 of stature) gives 1.71 m, an independent check the tests
+    make (to 3 %). The brief's 0.94 m hip height is not in the data: 0.838 m of leg plus an
+    ankle height of 0.039 H is 0.905 m, which matches the highest hip joint during the walk. With ``mass`` (kg) the
+    anny weight parameter is then bisected until volume × density matches. Intermediate bodies
+    are not cached (only the final one is, by the caller).
 
     Returns
     -------
@@ -174,8 +193,8 @@ def fit_anny_phenotype(skeleton: Skeleton | None = None, height: float | None = 
     if height is not None:
         phenotype["height"] = _bisect(height, lambda h: mesh_of(height=h).height)
     elif skeleton is not None:
-        target = skeleton_hip_height(skeleton)
-        phenotype["height"] = _bisect(target, lambda h: _mesh_hip_height(mesh_of(height=h)))
+        target = skeleton_leg_length(skeleton)
+        phenotype["height"] = _bisect(target, lambda h: mesh_leg_length(mesh_of(height=h)))
     if mass is not None:
         import trimesh
 

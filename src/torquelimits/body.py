@@ -1,10 +1,11 @@
 """Per-segment rigid-body model of a skeleton, from a closed skinned body mesh.
 
-Pipeline: segment the mesh faces by dominant skinning weight, cap each part into a closed
-volume (:func:`torquelimits.mass_properties.cap_parts`), integrate mass properties at a uniform
-density, map the mesh segments onto the skeleton's bones through an explicit map, and carry each
-segment into its skeleton segment frame (rotation plus a volume-preserving stretch along the
-bone, see :func:`build_body_model`). Units SI; frames as in ``docs/conventions.md``.
+Pipeline: fill the closed mesh with voxels, give each voxel the segment of the dominant skinning
+weight of its nearest skin vertex, integrate mass properties per segment at a uniform density
+(:func:`torquelimits.mass_properties.voxel_mass_properties`), map the mesh segments onto the
+skeleton's bones through an explicit map, and carry each segment into its skeleton segment frame
+(rotation plus a volume-preserving stretch along the bone, see :func:`build_body_model`). Units
+SI; frames as in ``docs/conventions.md``.
 """
 
 from __future__ import annotations
@@ -18,16 +19,18 @@ import pandas as pd
 
 from torquelimits.mass_properties import (
     MassProperties,
-    cap_parts,
     check_closed,
     combine,
     linear_transform,
-    mesh_mass_properties,
+    voxel_mass_properties,
 )
 from torquelimits.motion import Skeleton, forward_kinematics
 
 #: Default tissue density, kg/m³ (the paper's value, config key ``density``).
 DEFAULT_DENSITY = 985.0
+#: Default voxel edge for the interior partition, m (config key ``voxel_size``): 4 mm puts
+#: 4-5 voxels across a finger and keeps a whole body at about 1e6 voxels (a few seconds).
+DEFAULT_VOXEL_SIZE = 0.004
 
 
 class BodyModelError(ValueError):
@@ -110,7 +113,8 @@ class BodyModel:
 
 
 #: Mesh segments of the Anny ``cmu_mb`` rig onto the CMU BVH skeleton: identity, except the
-#: index-finger bone that the two name differently.
+#: finger bone, which CMU BVH conversions name ``LeftHandIndex1`` (e.g. subject 02) or
+#: ``LFingers`` (subject 01) and anny ``LeftHandFinger1``; both aliases are listed.
 CMU_ANNY_SEGMENT_MAP: dict[str, tuple[str, ...]] = {
     name: (name,) for name in (
         "Hips", "LHipJoint", "LeftUpLeg", "LeftLeg", "LeftFoot", "LeftToeBase", "RHipJoint",
@@ -118,14 +122,21 @@ CMU_ANNY_SEGMENT_MAP: dict[str, tuple[str, ...]] = {
         "Neck", "Neck1", "Head", "LeftShoulder", "LeftArm", "LeftForeArm", "LeftHand", "LThumb",
         "LeftFingerBase", "RightShoulder", "RightArm", "RightForeArm", "RightHand", "RThumb",
         "RightFingerBase")
-} | {"LeftHandIndex1": ("LeftHandFinger1",), "RightHandIndex1": ("RightHandFinger1",)}
+} | {"LeftHandIndex1": ("LeftHandFinger1",), "RightHandIndex1": ("RightHandFinger1",),
+     "LFingers": ("LeftHandFinger1",), "RFingers": ("RightHandFinger1",)}
 
 #: Contact-point kinds per CMU segment (see :func:`contact_points_of_part`).
 CMU_CONTACT_SEGMENTS: dict[str, str] = {
     "LeftFoot": "heel_ball", "RightFoot": "heel_ball", "LeftToeBase": "toe",
     "RightToeBase": "toe", "LeftHand": "palm", "RightHand": "palm",
-    "LeftHandIndex1": "tip", "RightHandIndex1": "tip", "LThumb": "tip", "RThumb": "tip",
+    "LeftHandIndex1": "tip", "RightHandIndex1": "tip", "LFingers": "tip", "RFingers": "tip",
+    "LThumb": "tip", "RThumb": "tip",
 }
+
+
+#: Segments whose sole is level at rest in both the mesh and the CMU skeleton (see
+#: :func:`build_body_model`).
+CMU_LEVEL_SEGMENTS: tuple[str, ...] = ("LeftFoot", "RightFoot", "LeftToeBase", "RightToeBase")
 
 
 def segment_faces(faces: np.ndarray, weights: np.ndarray) -> np.ndarray:
@@ -143,46 +154,41 @@ def segment_faces(faces: np.ndarray, weights: np.ndarray) -> np.ndarray:
     return np.asarray(weights)[np.asarray(faces)].sum(axis=1).argmax(axis=1)
 
 
-def segment_mass_properties(mesh: BodyMesh, density: float = DEFAULT_DENSITY
-                            ) -> tuple[list[MassProperties], np.ndarray, np.ndarray, list[np.ndarray], float]:
+def segment_mass_properties(mesh: BodyMesh, density: float = DEFAULT_DENSITY,
+                            voxel_size: float = DEFAULT_VOXEL_SIZE
+                            ) -> tuple[list[MassProperties], float]:
     """Mass properties of every mesh segment, in the mesh frame.
+
+    The body's interior is partitioned, not its surface: each voxel of the filled mesh goes to
+    the segment with the largest skinning weight at its nearest skin vertex, and the segments
+    are scaled together to the exact mesh volume (see
+    :func:`~torquelimits.mass_properties.voxel_mass_properties` for what this costs in accuracy).
+
+    Parameters
+    ----------
+    mesh : BodyMesh
+    density : float, kg/m³
+    voxel_size : float, m, voxel edge
 
     Returns
     -------
-    props : list of B MassProperties (zero for segments that own no face)
-    face_segment : (F,) int
-    capped_vertices : (V + C, 3) float, m
-    part_faces : list of B (F_k, 3) int arrays into ``capped_vertices``
-    cap_factor : float, mesh volume / sum of capped part volumes (1 up to the junction-cap
-        residual, typically within 1e-3); the part masses are multiplied by it
+    props : list of B MassProperties (zero for segments that own no voxel)
+    volume_factor : float, exact mesh volume / voxel volume (the discretisation correction
+        applied to every segment, 1 within ~1e-2 at the default voxel size)
 
     Raises
     ------
     BodyModelError
-        If the whole mesh or a capped part is not a closed surface (names the file / segment).
+        If the mesh is not a closed surface (names its source).
     """
     try:
         check_closed(mesh.faces, mesh.source)
+        props, factor, _ = voxel_mass_properties(
+            mesh.vertices, mesh.faces, np.asarray(mesh.weights).argmax(axis=1), len(mesh.segment_names),
+            density, voxel_size, name=mesh.source)
     except ValueError as error:
         raise BodyModelError(str(error)) from None
-    face_segment = segment_faces(mesh.faces, mesh.weights)
-    vertices, part_faces = cap_parts(mesh.vertices, mesh.faces, face_segment, len(mesh.segment_names))
-    props = []
-    for b, name in enumerate(mesh.segment_names):
-        if len(part_faces[b]) == 0:
-            props.append(MassProperties(0.0, 0.0, np.zeros(3), np.zeros((3, 3))))
-            continue
-        try:
-            props.append(mesh_mass_properties(vertices, part_faces[b], density,
-                                              name=f"{mesh.source}: segment {name}"))
-        except ValueError as error:
-            raise BodyModelError(str(error)) from None
-    # Caps at junctions of three or more parts do not cancel exactly (see cap_parts): remove
-    # that residual by one common factor so the parts add up to the mesh volume.
-    whole = mesh_mass_properties(mesh.vertices, mesh.faces, density, name=mesh.source)
-    factor = whole.volume / sum(p.volume for p in props)
-    props = [MassProperties(p.volume * factor, p.mass * factor, p.com, p.inertia * factor) for p in props]
-    return props, face_segment, vertices, part_faces, factor
+    return props, factor
 
 
 def _rotation_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -249,6 +255,8 @@ def build_body_model(
     lateral_pair: tuple[str, str] | None = ("LeftUpLeg", "RightUpLeg"),
     min_bone_length: float = 0.01,
     max_stretch: float = 1.5,
+    voxel_size: float = DEFAULT_VOXEL_SIZE,
+    level_segments: Sequence[str] | None = None,
 ) -> tuple[BodyModel, pd.DataFrame]:
     """Rigid-body model of ``skeleton`` from a closed skinned ``mesh``.
 
@@ -268,6 +276,12 @@ def build_body_model(
     mesh or skeleton length is below ``min_bone_length`` (zero-length CMU bones, leaves whose
     End Site is not the mesh's bone tail) are only rotated; their ratio is NaN in the report.
 
+    Contact points are chosen on the mesh as it stands (after rotation (1) only, so the sole
+    is the flat underside it stands on) and then carried into the segment frame by the same
+    rotation and stretch as the segment's mass. Choosing them after (2) and (3) made them
+    depend on each side's own small alignment angle: the sole band then caught different
+    vertices left and right (10 cm versus 2 cm from ankle to ball on CMU 02).
+
     Parameters
     ----------
     mesh : BodyMesh, Z up, metres
@@ -282,13 +296,23 @@ def build_body_model(
     min_bone_length : float, m
     max_stretch : float, the applied stretch is clipped to [1/max_stretch, max_stretch]; the
         report keeps the unclipped ratio
+    voxel_size : float, m, voxel edge of the interior partition (:func:`segment_mass_properties`)
+    level_segments : skeleton bones that stand flat on the ground both in the mesh and in the
+        skeleton's rest pose (the feet); default :data:`CMU_LEVEL_SEGMENTS`. Their rotation (2)
+        and stretch (3) use the horizontal projections of the bones only, so the sole stays
+        level: the rigs place the toe joint at different heights (CMU 02's ankle-to-toe bone
+        slopes 14°, anny's 18°), and following that slope would tilt the sole by several
+        degrees and lift the ball of the foot ~3 cm above the heel at rest. A level leaf whose
+        parent is level (the toes) takes its parent's mapping, re-origined at its own skeleton
+        joint, so that toe and foot soles stay on one plane although the rigs put the toe joint
+        at different heights above the sole.
 
     Returns
     -------
     model : BodyModel
     report : DataFrame, one row per bone: segment, mesh_length (m), skeleton_length (m),
         length_ratio (unclipped), alignment_deg (angle of rotation (2)), mass (kg);
-        ``report.attrs["cap_factor"]`` from :func:`segment_mass_properties`
+        ``report.attrs["volume_factor"]`` from :func:`segment_mass_properties`
 
     Raises
     ------
@@ -296,7 +320,9 @@ def build_body_model(
         For a non-closed mesh or part, a bone or mesh segment missing from the map.
     """
     _check_map(mesh, skeleton, segment_map)
-    props, face_segment, _, _, cap_factor = segment_mass_properties(mesh, density)
+    level = set(CMU_LEVEL_SEGMENTS if level_segments is None else level_segments)
+    props, volume_factor = segment_mass_properties(mesh, density, voxel_size)
+    face_segment = segment_faces(mesh.faces, mesh.weights)
     mesh_index = {name: b for b, name in enumerate(mesh.segment_names)}
     rest = _rest_positions(skeleton)
     n = skeleton.n_joints
@@ -323,6 +349,8 @@ def build_body_model(
     ratio = np.full(n, np.nan)
     rows = []
     transforms: dict[int, np.ndarray] = {}
+    origins: dict[int, np.ndarray] = {}
+    shifts: dict[int, np.ndarray] = {}
     for j, name in enumerate(skeleton.names):
         children = [c for c in skeleton.children(j) if not np.isnan(mesh_joint[c, 0])]
         matrix = global_rotation
@@ -331,7 +359,10 @@ def build_body_model(
         if children and not np.isnan(mesh_joint[j, 0]):
             c = max(children, key=lambda k: np.linalg.norm(skeleton.offsets[k]))
             v_mesh = global_rotation @ (mesh_joint[c] - mesh_joint[j])
-            v_skel = skeleton.offsets[c]
+            v_skel = skeleton.offsets[c].copy()
+            if name in level:
+                # Both stand on a flat sole at rest: align and stretch only horizontally.
+                v_mesh[2] = v_skel[2] = 0.0
             mesh_length, skeleton_length = float(np.linalg.norm(v_mesh)), float(np.linalg.norm(v_skel))
             if min(mesh_length, skeleton_length) >= min_bone_length:
                 align = _rotation_between(v_mesh, v_skel)
@@ -343,11 +374,17 @@ def build_body_model(
                 stretch = s * np.outer(u, u) + (np.eye(3) - np.outer(u, u)) / np.sqrt(s)
                 matrix = stretch @ align @ global_rotation
                 ratio[j] = skeleton_length / mesh_length
-        transforms[j] = matrix
+        origin, shift = mesh_joint[j], np.zeros(3)
+        parent = int(skeleton.parents[j])
+        if name in level and np.isnan(mesh_length) and parent in transforms and skeleton.names[parent] in level:
+            # A level leaf (the toes) moves with its parent's mapping, so the whole foot stays
+            # one level piece: parent frame about the parent's joint, then re-origined at j.
+            matrix, origin, shift = transforms[parent], mesh_joint[parent], skeleton.offsets[j]
+        transforms[j], origins[j], shifts[j] = matrix, origin, shift
         merged = combine([props[mesh_index[src]] for src in segment_map[name]])
         if merged.mass > 0:
-            moved = linear_transform(merged, matrix, mesh_joint[j])
-            mass[j], volume[j], com[j], inertia[j] = moved.mass, moved.volume, moved.com, moved.inertia
+            moved = linear_transform(merged, matrix, origin)
+            mass[j], volume[j], com[j], inertia[j] = moved.mass, moved.volume, moved.com - shift, moved.inertia
         rows.append(dict(segment=name, mesh_length=mesh_length, skeleton_length=skeleton_length,
                          length_ratio=ratio[j], alignment_deg=angle, mass=mass[j]))
 
@@ -363,16 +400,22 @@ def build_body_model(
                                               + [np.zeros((0, 3), int)]))
         if len(vertex_ids) == 0:
             continue
-        local = (mesh.vertices[vertex_ids] - mesh_joint[j]) @ transforms[j].T
+        offset = mesh.vertices[vertex_ids] - origins[j]
+        local = offset @ transforms[j].T - shifts[j]
+        standing = offset @ global_rotation.T
         side = 1.0 if name.startswith(("Left", "L")) else -1.0
-        contacts[name] = contact_points_of_part(local, rest[j], kind, forward, side)
+        # Feet are chosen on the standing mesh (flat sole); palm and tips where the segment
+        # ends up in the rest pose (the hand's orientation comes from the skeleton's T-pose).
+        chosen = contact_points_of_part(standing if kind in ("heel_ball", "toe") else local,
+                                        kind, forward, side)
+        contacts[name] = local[chosen]
 
     model = BodyModel(
         names=tuple(skeleton.names), parents=skeleton.parents.copy(), mass=mass, com=com,
         inertia=inertia, contact_points=contacts, total_mass=float(mass.sum()), height=mesh.height,
         subject=subject, volume=volume, length_ratio=ratio, density=float(density))
     report = pd.DataFrame(rows)
-    report.attrs["cap_factor"] = cap_factor
+    report.attrs["volume_factor"] = volume_factor
     return model, report
 
 
@@ -387,47 +430,46 @@ def _skeleton_forward(rest: np.ndarray, left: int, right: int) -> np.ndarray:
     return np.cross(lateral, [0.0, 0.0, 1.0])
 
 
-def contact_points_of_part(points: np.ndarray, joint_position: np.ndarray, kind: str,
-                           forward: np.ndarray, side: float, sole_band: float = 0.015) -> np.ndarray:
-    """A few surface points of one segment where it meets the ground or a support.
+def contact_points_of_part(points: np.ndarray, kind: str, forward: np.ndarray, side: float,
+                           sole_band: float = 0.01) -> np.ndarray:
+    """Which of a segment's surface points meet the ground or a support.
 
-    Chosen among the segment's mesh vertices (so they lie on the skin), in the rest pose:
-    ``heel_ball`` (foot): heel = most backward vertex of the sole band, medial and lateral ball =
-    most medial and most lateral sole vertices of the front quarter; ``toe``: toe tip = most
-    forward sole vertex; ``palm``: the lowest vertex (palm down in a T-pose rest, an assumption
-    that holds for CMU); ``tip``: the vertex farthest from the joint. The sole band is the
-    vertices within ``sole_band`` (m) of the segment's lowest point.
+    ``heel_ball`` (foot): heel = most backward vertex of the sole band, medial and lateral ball
+    = most medial and most lateral sole vertices of the front quarter of the sole; ``toe``: toe
+    tip = most forward sole vertex; ``palm``: the lowest vertex (palm down in a T-pose rest, an
+    assumption that holds for CMU); ``tip``: the vertex farthest from the segment's joint. The
+    sole band is the vertices within ``sole_band`` (m) of the segment's lowest point.
 
     Parameters
     ----------
-    points : (N, 3) float, m, segment vertices in the segment frame
-    joint_position : (3,) float, m, the segment origin in the rest world frame (only its height
-        is used, to find the ground-facing side)
+    points : (N, 3) float, m, the segment's vertices relative to its joint, in axes with Z up in
+        which the segment has the orientation the choice refers to (the standing mesh for the
+        feet, the rest pose for the hands)
     kind : str
-    forward : (3,) float, unit horizontal forward direction of the rest skeleton
+    forward : (3,) float, unit horizontal forward direction in those axes
     side : +1 for a left segment, -1 for a right one (medial is toward the midline)
     sole_band : float, m
 
     Returns
     -------
-    (P, 3) float, m, 1 <= P <= 4
+    (P,) int, indices into ``points``, 1 <= P <= 3
     """
-    world = points + joint_position
+    points = np.asarray(points, dtype=float)
     lateral_dir = np.cross(forward, [0.0, 0.0, 1.0])  # points to the subject's right
     lateral_dir = -side * lateral_dir  # now points away from the midline
-    sole = points[world[:, 2] <= world[:, 2].min() + sole_band]
+    sole = np.flatnonzero(points[:, 2] <= points[:, 2].min() + sole_band)
     if kind == "heel_ball":
-        f = sole @ forward
+        f = points[sole] @ forward
         heel = sole[np.argmin(f)]
         front = sole[f >= f.min() + 0.75 * (f.max() - f.min())]
-        lat = front @ lateral_dir
-        return np.stack([heel, front[np.argmin(lat)], front[np.argmax(lat)]])
+        lat = points[front] @ lateral_dir
+        return np.array([heel, front[np.argmin(lat)], front[np.argmax(lat)]])
     if kind == "toe":
-        return sole[[np.argmax(sole @ forward)]]
+        return sole[[np.argmax(points[sole] @ forward)]]
     if kind == "palm":
-        return points[[np.argmin(world[:, 2])]]
+        return np.array([np.argmin(points[:, 2])])
     if kind == "tip":
-        return points[[np.argmax(np.linalg.norm(points, axis=1))]]
+        return np.array([np.argmax(np.linalg.norm(points, axis=1))])
     raise BodyModelError(f"unknown contact kind {kind!r}")
 
 
@@ -491,3 +533,29 @@ def read_body_table(path: str | Path) -> dict[str, BodyModel]:
             volume=rows["volume"].to_numpy(), length_ratio=rows["length_ratio"].to_numpy(),
             density=float(rows["density"].iloc[0]))
     return models
+
+
+def plot_segments(mesh: BodyMesh, path: str | Path, title: str = "") -> None:
+    """PNG of the segmented rest mesh (front and side views, faces coloured by segment)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+
+    face_segment = segment_faces(mesh.faces, mesh.weights)
+    colours = plt.get_cmap("tab20")(face_segment % 20)
+    triangles = np.asarray(mesh.vertices)[mesh.faces]
+    fig = plt.figure(figsize=(8, 6))
+    for k, (elev, azim) in enumerate(((0, -90), (0, 0))):
+        ax = fig.add_subplot(1, 2, k + 1, projection="3d")
+        ax.add_collection3d(Poly3DCollection(triangles, facecolors=colours, linewidths=0))
+        lo, hi = mesh.vertices.min(0), mesh.vertices.max(0)
+        centre, half = (lo + hi) / 2, (hi - lo).max() / 2
+        ax.set(xlim=(centre[0] - half, centre[0] + half), ylim=(centre[1] - half, centre[1] + half),
+               zlim=(centre[2] - half, centre[2] + half))
+        ax.view_init(elev=elev, azim=azim)
+        ax.set_axis_off()
+    fig.suptitle(title)
+    fig.savefig(path, dpi=80)
+    plt.close(fig)

@@ -85,12 +85,13 @@ __all__ = [
 QP_STATUSES: tuple[str, ...] = ("ok", "no_contact", "failed", "infeasible")
 DEFAULT_EPS: float = 1e-4
 #: Certified bound (N) on the error of a frame's stacked contact forces for status 'ok'.
-DEFAULT_FORCE_TOL: float = 1e-2
+DEFAULT_FORCE_TOL: float = 0.1
 DEFAULT_INFEASIBLE_RTOL: float = 0.1
 #: Plugin options used when ``solver_options`` is None. OSQP's defaults (1e-3) are not
 #: accurate enough for this problem (see module docstring); these pass the checks.
 DEFAULT_SOLVER_OPTIONS: dict[str, dict[str, Any]] = {
     "daqp": {},
+    "qpoases": {"printLevel": "none"},
     "osqp": {
         "osqp": {
             "eps_abs": 1e-10,
@@ -538,10 +539,13 @@ def solve_contact_forces(
         Frames per mapped call (upper bound; small groups use a smaller map).
     threads : int, default 2
         Threads of the mapped evaluation.
-    force_tol : float, default 1e-2
-        Largest certified force error bound (N) accepted as solved: 1e-5 of a body weight,
-        negligible against mocap force errors, yet it rejects the 1-400 N errors that
-        loosely converged solvers (OSQP at its defaults) return while reporting success.
+    force_tol : float, default 0.1
+        Largest certified force error bound (N) accepted as solved: about 1e-4 of a body
+        weight, negligible against mocap force errors, yet it rejects the 1-400 N errors that
+        loosely converged solvers (OSQP at its defaults) return while reporting success. The
+        bound comes from a duality gap, which rounding alone keeps near 1e-13 ||W||^2: on the
+        demo squat (8 contacts, 785 N) daqp's exact solutions got bounds of 0.01-0.025 N, so
+        the first default of 0.01 N rejected correct frames.
     infeasible_rtol : float, default 0.1
         Relative unexplained wrench above which a solved frame is ``'infeasible'``.
 

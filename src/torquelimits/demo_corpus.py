@@ -6,7 +6,7 @@ joint-angle curves with human ranges, feet that do not slide during stance, and 
 flight phases. Torque limits estimated from it say nothing about real people.
 
 Clips per subject: ``walk``, ``run``, ``jump`` (countermovement jump), ``squat`` and
-``crouch`` (deep crouch with the left hand on the ground). Files are named
+``crouch`` (deep crouch with the left hand on the ground, the right arm reaching forward). Files are named
 ``<subject>_<clip>.bvh`` so that the CMU-style subject prefix (text before ``_``) is the
 subject id, and a ``subjects.csv`` (subject, height_m, mass_kg, gender) lies beside them.
 
@@ -33,18 +33,28 @@ real CMU data reads it: ``read_bvh(p, length_unit=0.056444, up_axis="y",
 drop_first_frame="auto")``. Internally (Z up, metres) the CMU axes map through
 :data:`torquelimits.bvh.UP_AXIS_TO_Z` to: left = +X, forward = -Y, up = +Z.
 
-Root from the feet
-------------------
-Joint rotations are designed first; the root translation is then solved from forward
-kinematics so that the pinned contact point of the stance foot (the heel while the foot is
-flat or heel-down, the ball under the toe joint once the heel rises) keeps a fixed world
-position. In flight the root follows a parabola under g = 9.81 m/s² starting with the root
-position and velocity at take-off; touchdown is the first frame at which a contact point of
-the landing foot reaches the ground. During walking double support the new foot carries the
-root and the trailing leg's hip, knee and ankle are solved by planar two-link inverse
-kinematics so that its ball stays put; the correction fades out over early swing. Locomotion
-is in a straight line and the legs move in the sagittal plane only (no pelvic rotation or
-obliquity): a simplification that keeps the foot contact exact.
+Feet that do not slide
+----------------------
+*Walk and run*: the feet and the root are designed in the world and the legs solved by
+planar two-link inverse kinematics (hip to ankle). Each stance foot rolls over a fixed heel
+point, lies flat, then rolls over a fixed toe joint with the toe segment flat on the ground;
+the swing is a quintic Hermite curve between the toe-off and heel-strike states, so the joint
+angles are C1 (C2 except for finite acceleration jumps at toe-off and heel strike). The root
+moves forward at a constant speed; in the run it is ballistic in flight (g = 9.81 m/s²) and
+driven by a half-sine ground force in stance, so the flight phases are exactly as designed
+and alternate symmetrically. The root height is lowered just enough that no leg is stretched
+beyond 97-98 % of its length: a straight knee is the singularity of the IK (joint velocities
+blow up there), so the demo gait walks with slightly flexed knees (≥ 28°). Designing the root
+rather than computing it from the stance foot was chosen because touchdown times then agree
+with the design by construction.
+*Jump, squat, crouch*: joint angles are designed and the root translation is solved from
+forward kinematics so that the pinned contact point of the foot (the heel while the foot is
+flat, the ball under the toe joint once the heel rises) keeps a fixed world position. In the
+jump, take-off is the first frame at which that root decelerates at g (the ground force would
+turn negative later), the leg is tilted so that the root stays above the ball (a vertical
+jump), flight is ballistic, and the landing pose is tuned so that the ball touches down
+exactly at a frame. Locomotion is in a straight line and the legs move in the sagittal plane
+only (no pelvic rotation or obliquity): a simplification that keeps the foot contact exact.
 """
 
 from __future__ import annotations
@@ -94,10 +104,6 @@ class DemoCorpusError(ValueError):
 
 def _vec(forward: float, left: float, up: float) -> np.ndarray:
     return forward * FORWARD + left * LEFT + up * UP
-
-
-def _side(name: str, side: str) -> str:
-    return name.replace("@", side)
 
 
 def demo_skeleton(height_m: float) -> Skeleton:
@@ -212,32 +218,6 @@ def smootherstep(u: np.ndarray) -> np.ndarray:
     return u * u * u * (u * (6.0 * u - 15.0) + 10.0)
 
 
-def fourier_curve(keyframes: list[tuple[float, float]], harmonics: int, phase: np.ndarray) -> np.ndarray:
-    """Periodic Fourier series fitted by least squares to (phase, value) keyframes.
-
-    Parameters
-    ----------
-    keyframes : list of (phase in [0, 1), value)
-    harmonics : number of harmonics (2·harmonics + 1 ≤ number of keyframes)
-    phase : (T,) cycle phase (any real; periodic with period 1)
-
-    Returns
-    -------
-    (T,) values, in the keyframes' unit
-    """
-    knots = np.array(keyframes, dtype=float)
-    if 2 * harmonics + 1 > len(knots):
-        raise DemoCorpusError(f"{harmonics} harmonics need at least {2 * harmonics + 1} keyframes")
-
-    def basis(p: np.ndarray) -> np.ndarray:
-        k = np.arange(1, harmonics + 1)
-        arg = 2.0 * np.pi * np.outer(p, k)
-        return np.hstack([np.ones((len(p), 1)), np.cos(arg), np.sin(arg)])
-
-    coef, *_ = np.linalg.lstsq(basis(knots[:, 0]), knots[:, 1], rcond=None)
-    return basis(np.asarray(phase, dtype=float)) @ coef
-
-
 def _ramp(t: np.ndarray, t0: float, t1: float, a: float, b: float) -> np.ndarray:
     """a before t0, b after t1, a smootherstep in between."""
     return a + (b - a) * smootherstep((t - t0) / (t1 - t0))
@@ -274,6 +254,12 @@ def _compose_rotations(skeleton: Skeleton, design: _Design) -> np.ndarray:
     (flexion), ``@knee`` (flexion, applied as a backward swing), ``@ankle`` (dorsiflexion),
     ``@toe`` (toe extension, toes up), ``@shoulder_down`` (arm lowered from the T pose towards
     the side), ``@shoulder`` (forward swing of the lowered arm), ``@elbow`` (flexion).
+
+    Secondary motions, derived from those so every joint the limits model moves: the middle
+    spine (``Spine``) takes 30 % of the lumbar and thoracic swing plus a thoracic counter-
+    rotation about the vertical of 12 % of the hip-flexion difference (the trunk's gait
+    twist), the lower neck (``Neck``) undoes that twist so the head keeps facing forward, and
+    each wrist (``@Hand``) flexes by 30 % of its elbow flexion plus 10 % of its shoulder swing.
     """
     n, names = design.n, skeleton.names
     quats = np.tile([0.0, 0.0, 0.0, 1.0], (n, skeleton.n_joints, 1))
@@ -283,7 +269,10 @@ def _compose_rotations(skeleton: Skeleton, design: _Design) -> np.ndarray:
 
     put("Hips", _swing(design.get("pelvis")))
     put("LowerBack", _swing(design.get("lumbar")))
+    twist = 0.12 * (design.get("Lhip") - design.get("Rhip"))
+    put("Spine", _swing(0.3 * (design.get("lumbar") + design.get("thorax"))) * Rotation.from_rotvec(_rotvec(UP, twist)))
     put("Spine1", _swing(design.get("thorax")))
+    put("Neck", Rotation.from_rotvec(_rotvec(UP, -twist)))
     put("Neck1", _swing(design.get("neck")))
     for s, long in (("L", "Left"), ("R", "Right")):
         sign = 1.0 if s == "L" else -1.0
@@ -296,6 +285,8 @@ def _compose_rotations(skeleton: Skeleton, design: _Design) -> np.ndarray:
         put(f"{long}Arm", _swing(design.get(f"{s}shoulder")) * down)
         # Elbow flexion brings the forearm forward when the arm hangs: about the arm's up axis.
         put(f"{long}ForeArm", Rotation.from_rotvec(_rotvec(-sign * UP, design.get(f"{s}elbow"))))
+        wrist = 0.3 * design.get(f"{s}elbow") + 0.1 * design.get(f"{s}shoulder")
+        put(f"{long}Hand", Rotation.from_rotvec(_rotvec(-sign * UP, wrist)))
     return quats
 
 
@@ -378,15 +369,6 @@ class _RootSolver:
         self.phases.append(("flight", start, best_frame, None))
         return best_frame, best_point
 
-    def touch_frame(self, c: np.ndarray, start: int, earliest: int) -> int:
-        """First frame >= earliest at which point c (relative) reaches z <= 0 under the current
-        pin phase's root formula (or the clip length if never)."""
-        idx = np.arange(earliest, self.n)
-        z = self._formula(idx)[:, 2] + c[idx, 2]
-        hits = np.flatnonzero(z <= 0.0)
-        return int(idx[hits[0]]) if len(hits) else self.n
-
-
 def _two_link_leg(hip: np.ndarray, ankle: np.ndarray, thigh: float, shank: float) -> tuple[np.ndarray, np.ndarray]:
     """Planar (sagittal) inverse kinematics of a leg.
 
@@ -425,86 +407,265 @@ class Subject:
     gender: str
 
 
-def _foot_pitch_stance(phase: np.ndarray, shank_swing: np.ndarray, ankle_swing: np.ndarray,
-                       rocker: tuple[float, float, float, float]) -> np.ndarray:
-    """Global foot pitch (toe up positive, rad) over a gait cycle.
+def _sagittal(vector: np.ndarray) -> np.ndarray:
+    """(…, 3) internal vector -> (…, 2) sagittal components (forward, up)."""
+    return np.stack([vector @ FORWARD, vector @ UP], axis=-1)
 
-    ``rocker`` = (touchdown=0, foot flat, heel off, toe off) phases. Stance: heel rocker from the
-    touchdown pitch to flat, flat, then toe rocker to the toe-off pitch; swing: the pitch
-    implied by the designed ankle angle (so the ankle equals ``ankle_swing`` in swing). The
-    touchdown and toe-off pitches are taken from the swing design, so the curve is continuous.
+
+def _rotate_sagittal(vector: np.ndarray, angle: np.ndarray) -> np.ndarray:
+    """Rotate (2,) or (T, 2) sagittal vectors by a forward swing ``angle`` (T,) rad (toes up > 0)."""
+    c, s = np.cos(angle), np.sin(angle)
+    return np.stack([vector[..., 0] * c - vector[..., 1] * s, vector[..., 0] * s + vector[..., 1] * c], axis=-1)
+
+
+def _hermite5(u: np.ndarray, start: tuple, end: tuple, duration: float) -> np.ndarray:
+    """Quintic Hermite curve through end states (position, velocity, acceleration), each (2,) or (T, 2).
+
+    ``u`` (T,) in [0, 1] is time over ``duration`` (s); returns (T, 2).
     """
-    _, flat, heel_off, toe_off = rocker
-    p = np.mod(phase, 1.0)
-    swing_pitch = shank_swing + ankle_swing
-    # Touch-down and toe-off pitches: the swing-implied pitch at those phases, per cycle.
-    order = np.argsort(np.abs(p - toe_off))
-    pitch_to = swing_pitch[order[0]]
-    order = np.argsort(np.minimum(p, 1.0 - p))
-    pitch_td = swing_pitch[order[0]]
-    f = np.where(p < flat, pitch_td * (1.0 - smootherstep(p / flat)), 0.0)
-    f = np.where((p >= heel_off) & (p < toe_off), pitch_to * smootherstep((p - heel_off) / (toe_off - heel_off)), f)
-    return np.where(p >= toe_off, swing_pitch, f), pitch_to
+    u = np.clip(u, 0.0, 1.0)[:, None]
+    u2, u3, u4, u5 = u ** 2, u ** 3, u ** 4, u ** 5
+    (p0, v0, a0), (p1, v1, a1) = start, end
+    return ((1 - 10 * u3 + 15 * u4 - 6 * u5) * p0 + (u - 6 * u3 + 8 * u4 - 3 * u5) * duration * v0
+            + (0.5 * u2 - 1.5 * u3 + 1.5 * u4 - 0.5 * u5) * duration ** 2 * a0
+            + (0.5 * u3 - u4 + 0.5 * u5) * duration ** 2 * a1
+            + (-4 * u3 + 7 * u4 - 3 * u5) * duration * v1 + (10 * u3 - 15 * u4 + 6 * u5) * p1)
 
 
-def _gait_design(n: int, dt: float, kind: str, subject: Subject, rng: np.random.Generator) -> tuple[_Design, dict]:
-    """Designed angles of a straight-line walk or run; returns the design and its timing."""
+@dataclass(frozen=True)
+class _FootGeometry:
+    """Sagittal (forward, up) foot vectors, m: ankle -> heel contact, ankle -> toe joint."""
+
+    heel: np.ndarray
+    toe: np.ndarray
+    ankle_height: float  # ankle above the ground with the foot flat
+
+
+def _foot_geometry(skeleton: Skeleton, height_m: float) -> _FootGeometry:
+    heel = _sagittal(contact_points(height_m)["L_heel"][1])
+    return _FootGeometry(heel, _sagittal(skeleton.offsets[skeleton.index("LeftToeBase")]), float(-heel[1]))
+
+
+@dataclass(frozen=True)
+class _Gait:
+    """Timing and foot design of a straight-line gait (phases are fractions of the cycle)."""
+
+    period: float  # s, one stride (left heel strike to left heel strike)
+    speed: float  # m/s, constant forward speed of the root
+    foot_flat: float  # end of the heel rocker
+    heel_off: float  # start of the toe rocker
+    toe_off: float
+    pitch_strike: float  # rad, foot pitch at heel strike (toes up > 0)
+    pitch_final: float  # rad, < 0: where the toe rocker would end (toe-off comes before)
+    toe_off_overrun: float  # cycle fraction by which the toe rocker outlasts the stance
+    heel_lead: float  # cycle fraction by which the heel rocker's ramp precedes the strike
+    lift_acceleration: float  # m/s², upward foot acceleration just after toe-off
+    land_acceleration: float  # m/s², upward (braking) foot acceleration just before heel strike
+    clearance: float  # m, extra mid-swing lift of the ankle
+    swing_pitch_fraction: float  # fraction of the swing over which the foot pitch turns
+
+
+def _gait_foot(t: np.ndarray, first_strike: float, align: float, gait: _Gait,
+               foot: _FootGeometry) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """World sagittal ankle path, foot pitch and toe extension of one foot.
+
+    Stance: heel rocker (heel fixed, pitch -> 0), foot flat, toe rocker (toe joint fixed, toe
+    segment flat on the ground, pitch towards ``pitch_final``). The pitch ramps are quintic
+    ramps cut by the strike and the toe-off, so the foot meets and leaves the ground still
+    turning; the swing is a quintic Hermite curve between the toe-off and heel-strike states
+    (position, velocity, acceleration of the ankle and of the pitch) plus an extra upward
+    acceleration at both ends (the toes leave and the heel meets the ground nearly
+    vertically, so nothing slides) and an optional mid-swing lift. The result is C1
+    everywhere and C2 except for the foot's vertical acceleration at toe-off and heel strike
+    (a finite jump, as when the ground force appears or vanishes).
+
+    Parameters
+    ----------
+    t : (T,) s
+    first_strike : s, time of a heel strike of this foot
+    align : cycle phase at which the flat foot's ankle lies under the root
+    gait, foot : design and geometry
+
+    Returns
+    -------
+    ankle : (T, 2) m (forward, up); pitch : (T,) rad; toe : (T,) rad toe extension;
+    stance : (T,) bool; swing : (T,) swing progress in [0, 1] (0 in stance)
+    """
+    P = gait.period
+    k = np.floor((t - first_strike) / P)
+    p = (t - first_strike) / P - k
+    flat_ankle = lambda step: np.stack([gait.speed * (first_strike + (step + align) * P),  # noqa: E731
+                                        np.full_like(step, foot.ankle_height)], axis=-1)
+    here, after = flat_ankle(k), flat_ankle(k + 1)
+    heel_world, toe_world = here + foot.heel, here + foot.toe
+    # The toe rocker is a quintic ramp that would end `toe_off_overrun` after toe-off: the foot
+    # leaves the ground still rotating, as in real gait, instead of from rest.
+    rocker = (gait.toe_off + gait.toe_off_overrun - gait.heel_off) * P
+    x = np.clip((p - gait.heel_off) * P / rocker, 0.0, 1.0)
+    # Likewise the heel rocker is the end of a ramp that began `heel_lead` before the strike:
+    # the foot meets the ground still turning down.
+    heel_rocker = (gait.foot_flat + gait.heel_lead) * P
+    y = np.clip((p + gait.heel_lead) * P / heel_rocker, 0.0, 1.0)
+    y_on = gait.heel_lead * P / heel_rocker
+    pitch_start = gait.pitch_strike / (1.0 - float(smootherstep(np.array(y_on))))
+    pitch = np.where(p < gait.foot_flat, pitch_start * (1.0 - smootherstep(y)), gait.pitch_final * smootherstep(x))
+    ankle = np.where((p < gait.foot_flat)[:, None], heel_world - _rotate_sagittal(foot.heel, pitch),
+                     toe_world - _rotate_sagittal(foot.toe, pitch))
+    toe = np.where((p >= gait.heel_off) & (p < gait.toe_off), -pitch, 0.0)
+    # Toe-off state of the rocker (pitch and ankle position, velocity, acceleration).
+    x_off = (gait.toe_off - gait.heel_off) * P / rocker
+    phi = gait.pitch_final * float(smootherstep(np.array(x_off)))
+    omega = gait.pitch_final * 30.0 * x_off ** 2 * (1 - x_off) ** 2 / rocker
+    alpha = gait.pitch_final * 60.0 * x_off * (1 - x_off) * (1 - 2 * x_off) / rocker ** 2
+    arm, arm_normal = _rotate_sagittal(foot.toe, np.array([phi]))[0], _rotate_sagittal(foot.toe, np.array([phi + np.pi / 2]))[0]
+    ankle_velocity = -omega * arm_normal
+    ankle_acceleration = -alpha * arm_normal + omega ** 2 * arm
+    omega_on = -pitch_start * 30.0 * y_on ** 2 * (1 - y_on) ** 2 / heel_rocker
+    alpha_on = -pitch_start * 60.0 * y_on * (1 - y_on) * (1 - 2 * y_on) / heel_rocker ** 2
+    lever = _rotate_sagittal(foot.heel, np.array([gait.pitch_strike]))[0]
+    lever_normal = _rotate_sagittal(foot.heel, np.array([gait.pitch_strike + np.pi / 2]))[0]
+    strike_velocity = -omega_on * lever_normal
+    strike_acceleration = -alpha_on * lever_normal + omega_on ** 2 * lever
+    # Swing from this step's toe-off pose to the next step's heel-strike pose.
+    swing_time = (1.0 - gait.toe_off) * P
+    u = (p - gait.toe_off) / (1.0 - gait.toe_off)
+    zero = np.zeros(2)
+    lift, land = np.array([0.0, gait.lift_acceleration]), np.array([0.0, gait.land_acceleration])
+    start = toe_world - arm
+    end = after + foot.heel - _rotate_sagittal(foot.heel, np.full(len(t), gait.pitch_strike))
+    bump = 64.0 * np.clip(u, 0, 1) ** 3 * (1.0 - np.clip(u, 0, 1)) ** 3
+    swing_ankle = _hermite5(u, (start, ankle_velocity, ankle_acceleration + lift),
+                            (end, strike_velocity, strike_acceleration + land), swing_time)
+    swing_ankle[:, 1] += gait.clearance * bump
+    turn_time = gait.swing_pitch_fraction * swing_time
+    w = u / gait.swing_pitch_fraction
+    swing_pitch = _hermite5(u, (np.array([phi]), np.array([omega]), np.array([alpha])),
+                            (np.array([gait.pitch_strike]), np.array([omega_on]), np.array([alpha_on])),
+                            swing_time)[:, 0]
+    # The toes relax so that the toe segment turns from flat to the strike pitch (never toes-down).
+    swing_toe = -_hermite5(w, (np.array([phi]), np.array([omega]), np.array([alpha])),
+                           (np.zeros(1), np.zeros(1), np.zeros(1)), turn_time)[:, 0]
+    stance = p < gait.toe_off
+    ankle = np.where(stance[:, None], ankle, swing_ankle)
+    pitch = np.where(stance, pitch, swing_pitch)
+    toe = np.where(stance, toe, swing_toe)
+    return ankle, pitch, toe, stance, np.where(stance, 0.0, np.clip(u, 0.0, 1.0))
+
+
+def _run_root_height(t: np.ndarray, first_strike: float, gait: _Gait, touchdown_height: float) -> np.ndarray:
+    """Root height of a run, (T,) m: ballistic in flight, a half-sine ground force in stance.
+
+    Each step (half a stride) is a stance of duration Ts = toe_off·P then a flight Tf. With a
+    vertical force m·K·sin(π τ / Ts) in stance, periodicity fixes K = g (Ts + Tf) π / (2 Ts):
+    the take-off speed is V = g Tf / 2 and the root returns to its touchdown height. The
+    acceleration is continuous (-g at both ends of the stance), so the root is C2.
+    """
+    step = 0.5 * gait.period
+    ts = gait.toe_off * gait.period
+    tf = step - ts
+    if tf <= 0:
+        raise DemoCorpusError("running design has no flight (toe-off after the opposite strike)")
+    v = 0.5 * GRAVITY * tf
+    k_force = GRAVITY * (ts + tf) * np.pi / (2.0 * ts)
+    tau = np.mod(t - first_strike, step)
+    stance = (touchdown_height - v * tau - 0.5 * GRAVITY * tau ** 2
+              + k_force * ts / np.pi * (tau - ts / np.pi * np.sin(np.pi * tau / ts)))
+    air = tau - ts
+    flight = touchdown_height + v * air - 0.5 * GRAVITY * air ** 2
+    return np.where(tau < ts, stance, flight)
+
+
+def _gait(skeleton: Skeleton, subject: Subject, n: int, dt: float, rng: np.random.Generator,
+          kind: str) -> tuple[np.ndarray, np.ndarray, list]:
+    """Straight-line walk or run: feet and root designed in the world, legs by inverse kinematics.
+
+    The stance foot's contact point (heel, then the whole flat foot, then the toe joint under
+    which the ball lies) is fixed in the world by construction; the root moves forward at a
+    constant speed and, in the run, ballistically in flight. The legs are solved by planar
+    two-link IK from the hip to the ankle. The root height is then lowered just enough that no
+    leg is stretched beyond ``max_reach`` of its length: a straight knee is the singularity of
+    the IK, where joint velocities would blow up. Arms swing against the same-side hip.
+    """
     h = subject.height_m
+    scale = np.sqrt(h / 1.75)  # Froude-similar speeds and cadences
     jitter = lambda: 1.0 + rng.uniform(-0.04, 0.04)  # noqa: E731 — per-clip variation
     deg = np.deg2rad
     if kind == "walk":
-        period = 1.08 * np.sqrt(h / 1.75) * jitter()  # Froude-similar cadence
-        rocker = (0.0, 0.08, 0.35, 0.62)
-        # Sagittal curves after Winter's normative gait data (degrees; phase 0 = heel strike).
-        hip_keys = [(0.0, 22), (0.1, 19), (0.3, 4), (0.5, -13), (0.62, -5), (0.75, 15), (0.87, 25), (0.95, 23)]
-        knee_keys = [(0.0, 3), (0.15, 17), (0.3, 8), (0.42, 4), (0.62, 40), (0.72, 62), (0.85, 30), (0.97, 2)]
-        ankle_keys = [(0.62, -15), (0.68, 2), (0.75, 10), (0.9, 4), (1.0, 0)]
-        trunk, elbow_mean, arm_gain = deg(-3), deg(20), 0.6
+        gait = _Gait(period=1.05 * scale * jitter(), speed=1.25 * scale * jitter(), foot_flat=0.12,
+                     heel_off=0.36, toe_off=0.62, pitch_strike=deg(18), pitch_final=deg(-60), toe_off_overrun=0.06, heel_lead=0.04,
+                     lift_acceleration=22.0, land_acceleration=10.0, clearance=0.0,
+                     swing_pitch_fraction=0.8)
+        max_reach, trunk, elbow_mean, arm_gain, bounce = 0.97, deg(-3), deg(20), 0.6, 0.025 * h / 1.75
+        swing_ankle = deg(0)
     elif kind == "run":
-        period = 0.70 * np.sqrt(h / 1.75) * jitter()
-        rocker = (0.0, 0.05, 0.16, 0.36)
-        hip_keys = [(0.0, 28), (0.12, 18), (0.36, -12), (0.45, -8), (0.6, 15), (0.8, 42), (0.92, 35)]
-        knee_keys = [(0.0, 18), (0.12, 38), (0.36, 18), (0.5, 70), (0.65, 105), (0.8, 75), (0.93, 22)]
-        ankle_keys = [(0.36, -22), (0.45, 0), (0.6, 10), (0.9, 5), (1.0, 4)]
-        trunk, elbow_mean, arm_gain = deg(-8), deg(85), 0.9
+        gait = _Gait(period=0.70 * scale * jitter(), speed=2.7 * scale * jitter(), foot_flat=0.09,
+                     heel_off=0.14, toe_off=0.31, pitch_strike=deg(8), pitch_final=deg(-50), toe_off_overrun=0.05, heel_lead=0.03,
+                     lift_acceleration=30.0, land_acceleration=25.0, clearance=0.0,
+                     swing_pitch_fraction=0.6)
+        max_reach, trunk, elbow_mean, arm_gain, bounce = 0.98, deg(-8), deg(85), 0.9, 0.0
+        swing_ankle = deg(0)
     else:
         raise DemoCorpusError(f"unknown gait {kind!r}")
     t = np.arange(n) * dt
-    sides = {}
-    for s, offset in (("L", 0.0), ("R", 0.5)):
-        phase = t / period - offset
-        hip = deg(fourier_curve(hip_keys, 3, np.mod(phase, 1.0)))
-        knee = np.maximum(deg(fourier_curve(knee_keys, 3, np.mod(phase, 1.0))), 0.0)
-        shank = hip - knee
-        # Swing ankle: a periodic spline-free ramp through the swing keyframes.
-        p = np.mod(phase, 1.0)
-        ak = np.array(ankle_keys, dtype=float)
-        ankle_swing = deg(np.interp(p, ak[:, 0], ak[:, 1], left=ak[-1, 1]))
-        ankle_swing = np.where(p < rocker[3], deg(ak[-1, 1]), ankle_swing)
-        pitch, pitch_to = _foot_pitch_stance(phase, shank, ankle_swing, rocker)
-        ankle = pitch - shank
-        # Toes flat on the ground while the heel is up; in swing they relax from their toe-off
-        # extension over 15 % of the cycle.
-        toe = np.where(p < rocker[3], np.maximum(-pitch, 0.0),
-                       max(-pitch_to, 0.0) * (1.0 - smootherstep((p - rocker[3]) / 0.15)))
-        sides[s] = dict(hip=hip, knee=knee, ankle=ankle, toe=toe, pitch=pitch, phase=phase)
-    values = {"lumbar": np.full(n, trunk), "neck": np.full(n, -trunk)}
+    foot = _foot_geometry(skeleton, h)
+    thigh = float(-skeleton.offsets[skeleton.index("LeftLeg")] @ UP)
+    shank = float(-skeleton.offsets[skeleton.index("LeftFoot")] @ UP)
+    hip_offset = _sagittal(skeleton.offsets[skeleton.index("LeftUpLeg")])  # pelvis stays level
+    strikes = {"L": 0.05 * gait.period, "R": 0.55 * gait.period}
+    nominal = rest_root_height(h)
+    if kind == "walk":
+        # Highest at mid single support (phase 0.31 of either foot's cycle), lowest in double support.
+        root_up = nominal + bounce * np.cos(4.0 * np.pi * (t - strikes["L"] - 0.31 * gait.period) / gait.period)
+    else:
+        root_up = _run_root_height(t, strikes["L"], gait, nominal)
+    root_fwd = gait.speed * t
+
+    def lowering(align: float) -> tuple[float, dict]:
+        """Root drop (m) that keeps both legs within max_reach, and the feet, for one alignment."""
+        feet = {s: _gait_foot(t, strikes[s], align, gait, foot) for s in "LR"}
+        drop = 0.0
+        for ankle, *_ in feet.values():
+            dx = root_fwd + hip_offset[0] - ankle[:, 0]
+            reach = max_reach * (thigh + shank)
+            if np.any(np.abs(dx) >= reach):
+                return np.inf, feet  # a foot out of the leg's reach at any height
+            allowed = ankle[:, 1] + np.sqrt(reach ** 2 - dx ** 2) - hip_offset[1]
+            drop = max(drop, float(np.max(root_up - allowed)))
+        return drop, feet
+
+    # Place the feet (the phase at which the flat foot lies under the root) so that the root
+    # has to be lowered least: the legs then work as straight as the design allows.
+    candidates = np.linspace(0.1, 0.45, 36)
+    drops = [lowering(a)[0] for a in candidates]
+    if not np.isfinite(min(drops)):
+        raise DemoCorpusError(f"{kind}: the step is longer than the legs can reach")
+    drop, feet = lowering(float(candidates[int(np.argmin(drops))]))
+    root = root_fwd[:, None] * FORWARD + (root_up - drop)[:, None] * UP
+    values: dict[str, np.ndarray] = {"lumbar": np.full(n, trunk), "neck": np.full(n, -trunk)}
+    phases: list = []
+    for s, long in (("L", "Left"), ("R", "Right")):
+        ankle, pitch, toe, stance, swing = feet[s]
+        lateral = skeleton.offsets[skeleton.index(f"{long}UpLeg")] @ LEFT
+        hip3 = root + _vec(hip_offset[0], lateral, hip_offset[1])
+        ankle3 = ankle[:, :1] * FORWARD + ankle[:, 1:] * UP + lateral * LEFT
+        thigh_swing, knee = _two_link_leg(hip3, ankle3, thigh, shank)
+        values[f"{s}hip"], values[f"{s}knee"] = thigh_swing, knee
+        # Mid-swing the foot follows the shank at a neutral ankle (the end-point design alone
+        # would leave it level while the shank swings far back); the blend weight and its first
+        # two derivatives vanish at toe-off and heel strike, so the contact states are kept.
+        blend = 64.0 * swing ** 3 * (1.0 - swing) ** 3
+        pitch = pitch + blend * (thigh_swing - knee + swing_ankle - pitch)
+        values[f"{s}ankle"] = pitch - (thigh_swing - knee)
+        values[f"{s}toe"] = toe
+        edges = np.flatnonzero(np.diff(np.r_[0, stance.astype(int), 0]))
+        phases += [("pin", int(a), int(b), f"{s}_foot") for a, b in zip(edges[::2], edges[1::2])]
     for s, other in (("L", "R"), ("R", "L")):
-        for key in ("hip", "knee", "ankle", "toe"):
-            values[f"{s}{key}"] = sides[s][key]
-        # Arms swing against the same-side leg.
-        values[f"{s}shoulder"] = -arm_gain * (sides[s]["hip"] - np.mean(sides[s]["hip"])) + deg(3)
+        hip = values[f"{s}hip"]
+        values[f"{s}shoulder"] = -arm_gain * (hip - hip.mean()) + deg(3)
         values[f"{s}shoulder_down"] = np.full(n, deg(80))
-        values[f"{s}elbow"] = elbow_mean + deg(10) * np.sin(2 * np.pi * sides[other]["phase"])
-    timing = dict(period=period, rocker=rocker, phase={s: sides[s]["phase"] for s in "LR"},
-                  pitch={s: sides[s]["pitch"] for s in "LR"})
-    return _Design(n, values), timing
-
-
-def _cycle_frames(phase: np.ndarray, target: float) -> np.ndarray:
-    """Frames at which a cycle phase crosses ``target`` (mod 1) upward."""
-    k = np.floor(phase - target)
-    return np.flatnonzero(np.diff(k) > 0) + 1
+        values[f"{s}elbow"] = elbow_mean + deg(10) * np.sin(2 * np.pi * (t - strikes[other]) / gait.period)
+    rotations = _compose_rotations(skeleton, _Design(n, values))
+    return root, rotations, sorted(phases, key=lambda ph: ph[1])
 
 
 def _pin_stance(solver: _RootSolver, rel: dict, side: str, start: int, stop: int, pitch: np.ndarray) -> None:
@@ -517,93 +678,6 @@ def _pin_stance(solver: _RootSolver, rel: dict, side: str, start: int, stop: int
     for a, b in zip(bounds[:-1], bounds[1:]):
         point = f"{side}_ball" if pitch[a] < 0.0 else f"{side}_heel"
         solver.pin(a, b, rel[point], point)
-
-
-def _walk(skeleton: Skeleton, subject: Subject, n: int, dt: float, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, list]:
-    design, timing = _gait_design(n, dt, "walk", subject, rng)
-    points = contact_points(subject.height_m)
-    thigh = -skeleton.offsets[skeleton.index("LeftLeg")] @ UP
-    shank = -skeleton.offsets[skeleton.index("LeftFoot")] @ UP
-    toe_offset = skeleton.offsets[skeleton.index("LeftToeBase")]
-    ball_local = points["L_ball"][1]
-    toe_off_phase = timing["rocker"][3]
-    solver = _RootSolver(n, dt)
-    stance, other = "L", "R"
-    start = 0
-    fade = max(int(round(0.12 * timing["period"] / dt)), 2)
-
-    def next_crossing(side: str, target: float, after: int) -> int:
-        frames = _cycle_frames(timing["phase"][side], target)
-        later = frames[frames > after]
-        return int(later[0]) if len(later) else n
-
-    while start < n:
-        rotations = _compose_rotations(skeleton, design)
-        rel, _ = _relative_kinematics(skeleton, rotations, points)
-        # Pin the stance foot until its own toe-off; the other heel must strike before that.
-        stance_off = next_crossing(stance, toe_off_phase, start)
-        _pin_stance(solver, rel, stance, start, stance_off, timing["pitch"][stance])
-        earliest = next_crossing(other, 0.8, start)  # after the other leg's mid-swing
-        window = np.arange(min(earliest, stance_off), stance_off)
-        strike = n
-        if len(window):
-            z = solver.root[window, 2] + rel[f"{other}_heel"][window, 2]
-            hits = np.flatnonzero(z <= 0.0)
-            # Should the heel stop short of the ground, it lands at its lowest point (a few mm up).
-            strike = int(window[hits[0]] if len(hits) else window[np.argmin(z)])
-        # Double support from `start` to the trailing foot's toe-off: the trailing leg is solved
-        # so that its ball stays where it was.
-        to_trail = min(next_crossing(other, toe_off_phase, start), stance_off)
-        if start < to_trail:
-            anchor = solver.root[start] + rel[f"{other}_ball"][start]
-            if start == 0:
-                anchor[2] = 0.0  # the clip opens in double support: both feet on the ground
-            idx = np.arange(start, to_trail)
-            pitch_o = timing["pitch"][other][idx]
-            toe_joint = anchor - ball_local  # the toe segment lies flat while the heel is up
-            ankle_pos = toe_joint - _swing(pitch_o).apply(toe_offset)
-            long = "Left" if other == "L" else "Right"
-            hip_rel = _relative_kinematics(skeleton, rotations[idx], {"hip": (f"{long}UpLeg", np.zeros(3))})[0]["hip"]
-            thigh_swing, knee = _two_link_leg(solver.root[idx] + hip_rel, ankle_pos, thigh, shank)
-            new = {"hip": thigh_swing - design.get("pelvis")[idx], "knee": knee,
-                   "ankle": pitch_o - (thigh_swing - knee)}
-            for key, value in new.items():
-                arr = design.values[f"{other}{key}"]
-                delta_end = value[-1] - arr[idx[-1]]
-                arr[idx] = value
-                tail = np.arange(idx[-1] + 1, min(idx[-1] + 1 + fade, n))
-                arr[tail] += delta_end * (1.0 - smootherstep((tail - idx[-1]) / fade))
-        if strike >= n:
-            break
-        # Keep the stance pins up to the strike; the struck heel carries the root from there.
-        solver.phases = [ph for ph in solver.phases if ph[1] < strike]
-        last = solver.phases[-1]
-        solver.phases[-1] = (last[0], last[1], strike, last[3])
-        solver.root[strike:] = np.nan
-        solver._formula = solver._pin_formula(rel[last[3]], solver.root[last[1]] + rel[last[3]][last[1]])
-        stance, other, start = other, stance, strike
-    rotations = _compose_rotations(skeleton, design)
-    return solver.root, rotations, solver.phases
-
-
-def _run(skeleton: Skeleton, subject: Subject, n: int, dt: float, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, list]:
-    design, timing = _gait_design(n, dt, "run", subject, rng)
-    points = contact_points(subject.height_m)
-    rotations = _compose_rotations(skeleton, design)
-    rel, _ = _relative_kinematics(skeleton, rotations, points)
-    solver = _RootSolver(n, dt)
-    stance, other, start = "L", "R", 0
-    toe_off_phase = timing["rocker"][3]
-    while start < n:
-        to = _cycle_frames(timing["phase"][stance], toe_off_phase)
-        take_off = int(to[to > start][0]) if np.any(to > start) else n
-        _pin_stance(solver, rel, stance, start, take_off, timing["pitch"][stance])
-        if take_off >= n:
-            break
-        touch, point = solver.flight_until_touch(
-            take_off, {f"{other}_heel": rel[f"{other}_heel"], f"{other}_ball": rel[f"{other}_ball"]}, take_off + 2)
-        stance, other, start = other, stance, touch
-    return solver.root, rotations, solver.phases
 
 
 def _event_design(n: int, dt: float, kind: str, subject: Subject, rng: np.random.Generator) -> _Design:
@@ -628,7 +702,9 @@ def _event_design(n: int, dt: float, kind: str, subject: Subject, rng: np.random
         thigh = deg(100 * amp) * depth
         knee = deg(130 * amp) * depth
         lean = deg(50) * depth
-        arm = np.zeros(n)
+        # The right arm reaches forward over the knees (hanging straight down from the deeply
+        # leaning trunk it would pass through the floor); the left one is placed on the ground.
+        arm = deg(70) * depth
     else:
         raise DemoCorpusError(f"unknown clip {kind!r}")
     # Trunk lean is the pelvis's forward tilt; the hip flexion is relative to the pelvis.
@@ -706,7 +782,9 @@ def _jump(skeleton: Skeleton, subject: Subject, n: int, dt: float, rng: np.rando
     t_dip, t_bottom, t_push_end = 0.5, 1.0, 1.30
     # Countermovement then extension; take-off happens during the extension (toe-off below).
     down = _ramp(t, t_dip, t_bottom, 0.0, 1.0)
-    up = _ramp(t, t_bottom, t_push_end, 0.0, 1.0)
+    # The extension speeds up until late in the push (a smootherstep of the squared time), so
+    # the ground force vanishes - take-off - only once the legs are nearly straight.
+    up = smootherstep(np.clip((t - t_bottom) / (t_push_end - t_bottom), 0.0, 1.0) ** 2)
     depth = down - up
     thigh = deg(70 * amp) * depth
     knee = deg(90 * amp) * depth
@@ -729,14 +807,36 @@ def _jump(skeleton: Skeleton, subject: Subject, n: int, dt: float, rng: np.rando
         return _Design(n, v)
 
     points = contact_points(subject.height_m)
-    first = assemble(thigh, knee, lean, pitch, arm)
-    rel, _ = _relative_kinematics(skeleton, _compose_rotations(skeleton, first), points)
+    # From the bottom of the dip on, the whole leg (thigh and shank together, knee angle kept)
+    # is tilted so that the root stays straight above the ball: otherwise the heel rise and the
+    # trunk straightening would launch a forward leap whose feet land sliding. Newton steps on
+    # the horizontal root offset converge in a few iterations.
+    thigh_len = float(-skeleton.offsets[skeleton.index("LeftLeg")] @ UP)
+    shank_len = float(-skeleton.offsets[skeleton.index("LeftFoot")] @ UP)
+    bottom = int(round(t_bottom / dt))
+    for _ in range(5):
+        rel, _ = _relative_kinematics(skeleton, _compose_rotations(skeleton, assemble(thigh, knee, lean, pitch, arm)),
+                                      points)
+        root_ahead = -(rel["L_ball"] @ FORWARD)  # root forward of the ball, m
+        excess = np.where(np.arange(n) >= bottom, root_ahead - root_ahead[bottom], 0.0)
+        thigh = thigh + excess / (thigh_len * np.cos(thigh) + shank_len * np.cos(thigh - knee))
+    solver = _RootSolver(n, dt)
+    _pin_stance(solver, rel, "L", 0, n, pitch)
+    # Take-off when the ground force would vanish: the first frame after the bottom of the dip
+    # at which the foot-pinned root decelerates at g (later the foot would have to pull).
+    z = solver.root[:, 2]
+    acc = np.r_[0.0, (z[2:] - 2 * z[1:-1] + z[:-2]) / dt ** 2, 0.0]
+    rising = np.arange(n) > int(round(t_bottom / dt))
+    free = np.flatnonzero(rising & (acc <= -GRAVITY))
+    if not len(free):
+        raise DemoCorpusError("jump design never leaves the ground")
+    take_off = int(free[0])
     solver = _RootSolver(n, dt)
     _pin_stance(solver, rel, "L", 0, take_off, pitch)
     p0 = solver.root[take_off - 1] + (solver.root[take_off - 1] - solver.root[take_off - 2])
     v0 = (solver.root[take_off - 1] - solver.root[take_off - 3]) / (2 * dt)
     # Landing pose (held before touchdown): slight flexion, toes down 25°.
-    land_thigh, land_knee, land_pitch = deg(12), deg(15), deg(-25)
+    land_thigh, land_knee, land_pitch = deg(20), deg(40), deg(-25)
     landing = assemble(*(np.full(n, x) for x in (land_thigh, land_knee, 0.0, land_pitch)), np.full(n, deg(60)))
     c_land = _relative_kinematics(skeleton, _compose_rotations(skeleton, landing)[:1], points)[0]["L_ball"][0, 2]
     # z0 + vz·τ - g τ²/2 = -c_land  ->  the positive root τ.
@@ -745,40 +845,75 @@ def _jump(skeleton: Skeleton, subject: Subject, n: int, dt: float, rng: np.rando
     if disc <= 0 or v0[2] <= 0.5:
         raise DemoCorpusError(f"jump design gives no flight (take-off vertical velocity {v0[2]:.2f} m/s)")
     flight = (-b - np.sqrt(disc)) / (2 * a)
-    t_to, t_land = take_off * dt, take_off * dt + flight
-    # Flight: blend from the take-off pose to the landing pose in the first 70 % of the flight.
-    w = _ramp(t, t_to, t_to + 0.7 * flight, 0.0, 1.0)
-    # After landing: absorb (0.35 s), then stand up (0.7 s).
-    absorb = _ramp(t, t_land, t_land + 0.35, 0.0, 1.0) - _ramp(t, t_land + 0.45, t_land + 1.15, 0.0, 1.0)
-    settle = _ramp(t, t_land + 0.45, t_land + 1.15, 0.0, 1.0)
-    pre = t < t_to
-    mix = lambda before, land, absorb_to, final: np.where(  # noqa: E731
-        pre, before, np.where(t < t_land, before + w * (land - before),
-                              land + (absorb_to - land) * _ramp(t, t_land, t_land + 0.35, 0.0, 1.0) * (1 - settle)
-                              + (final - land) * settle))
-    thigh2 = mix(thigh, land_thigh, deg(55), 0.0)
-    knee2 = mix(knee, land_knee, deg(70), 0.0)
-    lean2 = mix(lean, 0.0, deg(25), 0.0)
-    pitch2 = np.where(pre, pitch, np.where(t < t_land, pitch + w * (land_pitch - pitch),
-                                           _ramp(t, t_land, t_land + 0.12, land_pitch, 0.0)))
-    arm2 = mix(arm, deg(60), deg(30), 0.0)
-    del absorb
-    design = assemble(thigh2, knee2, lean2, pitch2, arm2)
-    rotations = _compose_rotations(skeleton, design)
-    rel, _ = _relative_kinematics(skeleton, rotations, points)
-    solver = _RootSolver(n, dt)
-    _pin_stance(solver, rel, "L", 0, take_off, pitch2)
-    touch, point = solver.flight_until_touch(take_off, {"L_ball": rel["L_ball"], "L_heel": rel["L_heel"]},
+    t_to = take_off * dt
+    # Flight: each angle continues from its take-off value, rate and acceleration (a quintic
+    # Hermite curve) into the landing pose, reached at rest after half the flight. The legs thus
+    # stop extending smoothly instead of pushing the feet on below the ground.
+    k, tuck = take_off, 0.35 * flight
+    u_flight = (t - t_to) / tuck
+
+    def flight_curve(before: np.ndarray, land: float) -> np.ndarray:
+        start = (np.array([before[k]]), np.array([(before[k + 1] - before[k - 1]) / (2 * dt)]),
+                 np.array([(before[k + 1] - 2 * before[k] + before[k - 1]) / dt ** 2]))
+        end = (np.array([land]), np.zeros(1), np.zeros(1))
+        return _hermite5(u_flight, start, end, tuck)[:, 0]
+
+    def landing_design(t_land: float, land_knee: float):
+        """Rotations, relative contact points and pitch with the landing at ``t_land`` (s)."""
+        settle = _ramp(t, t_land + 0.45, t_land + 1.15, 0.0, 1.0)
+        pre = t < t_to
+        mix = lambda before, land, absorb_to, final: np.where(  # noqa: E731
+            pre, before, np.where(t < t_land, flight_curve(before, land),
+                                  land + (absorb_to - land) * _ramp(t, t_land, t_land + 0.35, 0.0, 1.0) * (1 - settle)
+                                  + (final - land) * settle))
+        thigh2 = mix(thigh, land_thigh, deg(55), 0.0)
+        knee2 = mix(knee, land_knee, deg(70), 0.0)
+        lean2 = mix(lean, 0.0, deg(25), 0.0)
+        pitch2 = np.where(pre, pitch, np.where(t < t_land, flight_curve(pitch, land_pitch),
+                                               _ramp(t, t_land, t_land + 0.12, land_pitch, 0.0)))
+        arm2 = mix(arm, deg(60), deg(30), 0.0)
+        design = assemble(thigh2, knee2, lean2, pitch2, arm2)
+        rotations = _compose_rotations(skeleton, design)
+        rel, _ = _relative_kinematics(skeleton, rotations, points)
+        return rotations, rel, pitch2
+
+    def flight(t_land: float, land_knee: float) -> tuple:
+        rotations, rel, pitch2 = landing_design(t_land, land_knee)
+        solver = _RootSolver(n, dt)
+        _pin_stance(solver, rel, "L", 0, take_off, pitch2)
+        touch, _ = solver.flight_until_touch(take_off, {"L_ball": rel["L_ball"], "L_heel": rel["L_heel"]},
                                              take_off + 2)
-    if touch >= n:
-        raise DemoCorpusError("jump does not land within the clip; lengthen the duration")
+        if touch >= n:
+            raise DemoCorpusError("jump does not land within the clip; lengthen the duration")
+        return solver, rotations, rel, pitch2, touch
+
+    # Touchdown falls between frames; the landing knee angle is tuned (secant steps) so that the
+    # ball meets the ground exactly at a frame, else the pinned foot would stay up to one
+    # frame's fall (~3 cm) below the ground. The landing blends then start at that frame.
+    solver, _, rel, _, touch = flight(np.inf, land_knee)
+    def ball_height(knee_angle: float) -> float:
+        """Ball height at the touchdown frame on the ballistic path, m."""
+        _, rel_k, pitch_k = landing_design(np.inf, knee_angle)
+        trial = _RootSolver(n, dt)
+        _pin_stance(trial, rel_k, "L", 0, take_off, pitch_k)
+        trial.flight_until_touch(take_off, {}, n)  # only sets the ballistic formula
+        return float(trial._formula(np.array([touch]))[0, 2] + rel_k["L_ball"][touch, 2])
+    x0, x1 = land_knee, land_knee + deg(2)
+    f0, f1 = ball_height(x0), ball_height(x1)
+    for _ in range(8):
+        if abs(f1 + 1e-6) < 1e-8 or f1 == f0:
+            break
+        x0, x1, f0 = x1, x1 - (f1 + 1e-6) * (x1 - x0) / (f1 - f0), f1
+        f1 = ball_height(x1)
+    land_knee = x1
+    solver, rotations, rel, pitch2, touch = flight(touch * dt, land_knee)
     _pin_stance(solver, rel, "L", touch, n, pitch2)
     return solver.root, rotations, solver.phases
 
 
 _CLIP_BUILDERS = {
-    "walk": _walk,
-    "run": _run,
+    "walk": lambda sk, su, n, dt, rng: _gait(sk, su, n, dt, rng, "walk"),
+    "run": lambda sk, su, n, dt, rng: _gait(sk, su, n, dt, rng, "run"),
     "jump": _jump,
     "squat": lambda sk, su, n, dt, rng: _static(sk, su, n, dt, rng, "squat"),
     "crouch": lambda sk, su, n, dt, rng: _static(sk, su, n, dt, rng, "crouch"),
@@ -801,7 +936,8 @@ def make_clip(subject: Subject, clip: str, frame_rate: float = 120.0, duration_s
     Returns
     -------
     motion : Motion, root (T, 3) m, rotations (T, 31, 4), Z up
-    phases : list of (kind "pin"/"flight", first frame, stop frame, pinned point or None)
+    phases : list of (kind "pin"/"flight", first frame, stop frame, pinned point or None); for
+        the walk and run one ("pin", first, stop, "L_foot"/"R_foot") per stance of each foot
     """
     if clip not in _CLIP_BUILDERS:
         raise DemoCorpusError(f"unknown demo clip {clip!r}; expected one of {CLIP_NAMES}")

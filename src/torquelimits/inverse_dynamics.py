@@ -16,11 +16,15 @@ This module only ties the pieces together, in the order of the paper's Section 4
 
 from __future__ import annotations
 
+import time
+from contextlib import contextmanager
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Iterator
 
 import numpy as np
 import pandas as pd
+import pyarrow as pa
+import pyarrow.parquet as pq
 
 from torquelimits.body import BodyModel
 from torquelimits.contact_qp import DEFAULT_FORCE_TOL, DEFAULT_INFEASIBLE_RTOL, solve_contact_forces
@@ -97,6 +101,15 @@ class ClipDynamics:
     joint_torques: np.ndarray
 
 
+@contextmanager
+def _timed(timings: dict[str, float] | None, step: str) -> Iterator[None]:
+    """Add the wall time of a block to ``timings[step]`` (s); no-op when ``timings`` is None."""
+    start = time.perf_counter()
+    yield
+    if timings is not None:
+        timings[step] = timings.get(step, 0.0) + time.perf_counter() - start
+
+
 def contact_candidates(body: BodyModel, names: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
     """Stack the body model's contact points: (C,) segment indices and (C, 3) local points, m."""
     segments, points = [], []
@@ -109,7 +122,8 @@ def contact_candidates(body: BodyModel, names: tuple[str, ...]) -> tuple[np.ndar
     return np.asarray(segments, dtype=np.int64), np.concatenate(points)
 
 
-def clip_dynamics(motion: Motion, body: BodyModel, settings: DynamicsSettings) -> ClipDynamics:
+def clip_dynamics(motion: Motion, body: BodyModel, settings: DynamicsSettings,
+                  timings: dict[str, float] | None = None) -> ClipDynamics:
     """Contact forces and joint torques for every frame of one clip.
 
     Parameters
@@ -117,6 +131,8 @@ def clip_dynamics(motion: Motion, body: BodyModel, settings: DynamicsSettings) -
     motion : Motion with J joints, T frames
     body : BodyModel on the same skeleton (same joint names and order)
     settings : DynamicsSettings
+    timings : dict, optional
+        Wall time per step (s) is added to it (for the benchmark).
 
     Raises
     ------
@@ -131,31 +147,35 @@ def clip_dynamics(motion: Motion, body: BodyModel, settings: DynamicsSettings) -
     if not any(name in skeleton.names for name in FOOT_SEGMENTS):
         raise MotionError(f"{where}: skeleton has no foot segment ({', '.join(FOOT_SEGMENTS)}); "
                           "contacts cannot be detected")
-    try:
-        kin = joint_kinematics(motion.root_position, motion.rotations, motion.frame_rate, settings.cutoff_hz,
-                               settings.filter_order)
-    except ValueError as exc:
-        raise MotionError(f"{where}: {exc}") from None
+    with _timed(timings, "kinematics"):
+        try:
+            kin = joint_kinematics(motion.root_position, motion.rotations, motion.frame_rate, settings.cutoff_hz,
+                                   settings.filter_order)
+        except ValueError as exc:
+            raise MotionError(f"{where}: {exc}") from None
 
-    segments, local_points = contact_candidates(body, skeleton.names)
-    positions, orientations = forward_kinematics(skeleton, kin.root_position, kin.rotations)
-    points = positions[:, segments] + np.einsum("tcab,cb->tca", orientations[:, segments], local_points)
-    velocity = np.gradient(points, 1.0 / motion.frame_rate, axis=0)
-    ground = estimate_ground_height(points[..., 2], settings.ground_percentile)
-    active = detect_contacts(points, velocity, ground, settings.height_tol, settings.speed_tol)
+    with _timed(timings, "contacts"):
+        segments, local_points = contact_candidates(body, skeleton.names)
+        positions, orientations = forward_kinematics(skeleton, kin.root_position, kin.rotations)
+        points = positions[:, segments] + np.einsum("tcab,cb->tca", orientations[:, segments], local_points)
+        velocity = np.gradient(points, 1.0 / motion.frame_rate, axis=0)
+        ground = estimate_ground_height(points[..., 2], settings.ground_percentile)
+        active = detect_contacts(points, velocity, ground, settings.height_tol, settings.speed_tol)
 
-    model = (skeleton.parents, skeleton.offsets, body.mass, body.com, body.inertia)
-    gravity = (0.0, 0.0, -settings.gravity)
-    free = rnea(*model, kin, gravity=gravity)
-    solution = solve_contact_forces(free.root_wrench, points, kin.root_position, active, mu=settings.mu,
-                                    sides=settings.sides, eps=settings.eps, solver=settings.solver,
-                                    solver_options=settings.solver_options or None, batch=settings.batch,
-                                    threads=settings.threads, force_tol=settings.force_tol,
-                                    infeasible_rtol=settings.infeasible_rtol)
-    forces = np.where(np.isfinite(solution.forces), solution.forces, 0.0)
-    # RNEA is linear in external forces: Q = (M q̈ + C) − Jᵀ f without a second full pass.
-    supplied = external_generalized_forces(skeleton.parents, skeleton.offsets, kin, forces, points, segments)
-    torques = free.joint_torques - supplied.joint_torques
+    with _timed(timings, "rnea"):
+        model = (skeleton.parents, skeleton.offsets, body.mass, body.com, body.inertia)
+        free = rnea(*model, kin, gravity=(0.0, 0.0, -settings.gravity))
+    with _timed(timings, "qp"):
+        solution = solve_contact_forces(free.root_wrench, points, kin.root_position, active, mu=settings.mu,
+                                        sides=settings.sides, eps=settings.eps, solver=settings.solver,
+                                        solver_options=settings.solver_options or None, batch=settings.batch,
+                                        threads=settings.threads, force_tol=settings.force_tol,
+                                        infeasible_rtol=settings.infeasible_rtol)
+    with _timed(timings, "rnea"):
+        forces = np.where(np.isfinite(solution.forces), solution.forces, 0.0)
+        # RNEA is linear in external forces: Q = (M q̈ + C) − Jᵀ f without a second full pass.
+        supplied = external_generalized_forces(skeleton.parents, skeleton.offsets, kin, forces, points, segments)
+        torques = free.joint_torques - supplied.joint_torques
     residual = free.root_wrench - supplied.root_wrench
     failed = solution.status == "failed"
     torques[failed] = np.nan  # a failed frame never silently becomes a number
@@ -163,41 +183,47 @@ def clip_dynamics(motion: Motion, body: BodyModel, settings: DynamicsSettings) -
     return ClipDynamics(kin, points, segments, active, ground, solution.forces, solution.status, residual, torques)
 
 
-def samples_table(motion: Motion, result: ClipDynamics, corpus: str) -> pd.DataFrame:
+def samples_table(motion: Motion, result: ClipDynamics, corpus: str) -> pa.Table:
     """The per-(frame, joint) samples of one clip in the schema of ``docs/conventions.md``.
 
     Frames whose QP failed are left out (their torques are not numbers); the clip summary
-    counts them.
+    counts them. Built directly as an Arrow table: the string columns repeat a handful of
+    values, which Arrow builds from dictionary indices far faster than pandas from objects.
     """
     kin = result.kinematics
-    n_frames, n_joints = kin.n_frames, motion.skeleton.n_joints
+    n_joints = motion.skeleton.n_joints
     keep = np.flatnonzero(result.status != "failed")
     joints = np.arange(1, n_joints)
+    n_rows = len(keep) * len(joints)
     frame = np.repeat(keep, len(joints))
-    joint = np.tile(joints, len(keep))
     rotvec = quaternion_log(kin.rotations[keep][:, joints].reshape(-1, 4))
     omega = kin.angular_velocity[keep][:, joints].reshape(-1, 3)
     tau = result.joint_torques[keep][:, joints].reshape(-1, 3)
     grf = np.nansum(np.where(result.active[..., None], result.forces, 0.0), axis=1)  # (T, 3)
     residual = result.root_residual
-    per_frame = {
-        "n_contacts": result.active.sum(axis=1).astype(np.int16),
-        "grf_x": grf[:, 0], "grf_y": grf[:, 1], "grf_z": grf[:, 2],
-        "residual_force": np.linalg.norm(residual[:, :3], axis=1),
-        "residual_moment": np.linalg.norm(residual[:, 3:], axis=1),
-        "qp_status": result.status.astype(str),
+    status_values, status_index = np.unique(result.status[keep].astype(str), return_inverse=True)
+
+    def strings(dictionary, indices) -> pa.Array:
+        return pa.DictionaryArray.from_arrays(pa.array(indices, pa.int32()), pa.array(dictionary)).cast(pa.string())
+
+    def per_frame(values: np.ndarray) -> np.ndarray:
+        return np.repeat(values[keep], len(joints))
+
+    columns = {
+        "corpus": strings([corpus], np.zeros(n_rows, np.int32)),
+        "clip": strings([motion.clip_id], np.zeros(n_rows, np.int32)),
+        "subject": strings([motion.subject], np.zeros(n_rows, np.int32)),
+        "frame": frame.astype(np.int32), "time": frame / motion.frame_rate,
+        "joint": strings(list(motion.skeleton.names), np.tile(joints, len(keep)).astype(np.int32)),
+        **{f"{name}_{axis}": values[:, a] for name, values in (("rot", rotvec), ("omega", omega), ("tau", tau))
+           for a, axis in enumerate("xyz")},
+        "n_contacts": per_frame(result.active.sum(axis=1).astype(np.int16)),
+        "grf_x": per_frame(grf[:, 0]), "grf_y": per_frame(grf[:, 1]), "grf_z": per_frame(grf[:, 2]),
+        "residual_force": per_frame(np.linalg.norm(residual[:, :3], axis=1)),
+        "residual_moment": per_frame(np.linalg.norm(residual[:, 3:], axis=1)),
+        "qp_status": strings(list(status_values), np.repeat(status_index.astype(np.int32), len(joints))),
     }
-    names = np.asarray(motion.skeleton.names, dtype=object)
-    table = pd.DataFrame({
-        "corpus": corpus, "clip": motion.clip_id, "subject": motion.subject,
-        "frame": frame.astype(np.int32), "time": frame / motion.frame_rate, "joint": names[joint],
-        "rot_x": rotvec[:, 0], "rot_y": rotvec[:, 1], "rot_z": rotvec[:, 2],
-        "omega_x": omega[:, 0], "omega_y": omega[:, 1], "omega_z": omega[:, 2],
-        "tau_x": tau[:, 0], "tau_y": tau[:, 1], "tau_z": tau[:, 2],
-    })
-    for key, values in per_frame.items():
-        table[key] = np.repeat(values[keep], len(joints))
-    return table
+    return pa.table(columns)
 
 
 def clip_summary(motion: Motion, body: BodyModel, result: ClipDynamics, corpus: str,
@@ -223,7 +249,7 @@ def clip_summary(motion: Motion, body: BodyModel, result: ClipDynamics, corpus: 
 
 def process_shard(manifest: pd.DataFrame, corpus: dict[str, Any], bodies: dict[str, BodyModel],
                   settings: DynamicsSettings, samples_path: str, strict: bool = False,
-                  log=None) -> tuple[pd.DataFrame, pd.DataFrame]:
+                  log=None, timings: dict[str, float] | None = None) -> tuple[pd.DataFrame, pd.DataFrame]:
     """Run the stage on every clip of a shard, streaming samples into one Parquet file.
 
     Clips are written one at a time (a ``pyarrow.parquet.ParquetWriter``), so memory does not
@@ -237,15 +263,15 @@ def process_shard(manifest: pd.DataFrame, corpus: dict[str, Any], bodies: dict[s
     bodies : body model per subject
     settings : DynamicsSettings
     samples_path : output Parquet file (written even when every clip is rejected)
+    strict : raise on the first bad clip instead of listing it
+    log : callable taking a message, optional
+    timings : dict, optional; wall time per step (s) is added to it
 
     Returns
     -------
     summaries : one row per processed clip (:func:`clip_summary`)
     rejected : clip_id, path, reason
     """
-    import pyarrow as pa
-    import pyarrow.parquet as pq
-
     from torquelimits.corpus import read_clip
 
     summaries, rejected = [], []
@@ -253,11 +279,13 @@ def process_shard(manifest: pd.DataFrame, corpus: dict[str, Any], bodies: dict[s
     try:
         for row in manifest.sort_values("clip_id").itertuples():
             try:
-                motion = read_clip(row.path, corpus, clip_id=row.clip_id, subject=row.subject)
+                with _timed(timings, "read"):
+                    motion = read_clip(row.path, corpus, clip_id=row.clip_id, subject=row.subject)
                 if row.subject not in bodies:
                     raise MotionError(f"{row.path}: no body model for subject {row.subject!r}")
-                result = clip_dynamics(motion, bodies[row.subject], settings)
-                table = pa.Table.from_pandas(samples_table(motion, result, corpus["name"]), preserve_index=False)
+                result = clip_dynamics(motion, bodies[row.subject], settings, timings)
+                with _timed(timings, "table"):
+                    table = samples_table(motion, result, corpus["name"])
             except (MotionError, ValueError) as exc:
                 if strict:
                     raise
@@ -265,9 +293,10 @@ def process_shard(manifest: pd.DataFrame, corpus: dict[str, Any], bodies: dict[s
                 if log:
                     log(f"rejected {row.clip_id}: {exc}")
                 continue
-            if writer is None:
-                writer = pq.ParquetWriter(samples_path, table.schema)
-            writer.write_table(table)
+            with _timed(timings, "write"):
+                if writer is None:
+                    writer = pq.ParquetWriter(samples_path, table.schema)
+                writer.write_table(table)
             summaries.append(clip_summary(motion, bodies[row.subject], result, corpus["name"], settings.gravity))
             if log:
                 s = summaries[-1]
@@ -277,17 +306,14 @@ def process_shard(manifest: pd.DataFrame, corpus: dict[str, Any], bodies: dict[s
         if writer is not None:
             writer.close()
     if writer is None:
-        pq.write_table(pa.Table.from_pandas(_empty_samples(), preserve_index=False), samples_path)
+        pq.write_table(SAMPLE_SCHEMA.empty_table(), samples_path)
     return pd.DataFrame(summaries), pd.DataFrame(rejected, columns=["clip_id", "path", "reason"])
 
 
-SAMPLE_COLUMNS = {
-    "corpus": str, "clip": str, "subject": str, "frame": np.int32, "time": float, "joint": str,
-    **{f"{q}_{a}": float for q in ("rot", "omega", "tau") for a in "xyz"},
-    "n_contacts": np.int16, "grf_x": float, "grf_y": float, "grf_z": float,
-    "residual_force": float, "residual_moment": float, "qp_status": str,
-}
-
-
-def _empty_samples() -> pd.DataFrame:
-    return pd.DataFrame({k: pd.Series(dtype=v if v is not str else object) for k, v in SAMPLE_COLUMNS.items()})
+SAMPLE_SCHEMA = pa.schema(
+    [("corpus", pa.string()), ("clip", pa.string()), ("subject", pa.string()), ("frame", pa.int32()),
+     ("time", pa.float64()), ("joint", pa.string())]
+    + [(f"{q}_{a}", pa.float64()) for q in ("rot", "omega", "tau") for a in "xyz"]
+    + [("n_contacts", pa.int16())] + [(c, pa.float64()) for c in ("grf_x", "grf_y", "grf_z", "residual_force",
+                                                                    "residual_moment")]
+    + [("qp_status", pa.string())])

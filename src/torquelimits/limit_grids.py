@@ -277,7 +277,8 @@ def build_limit_grid(angle: np.ndarray, velocity: np.ndarray, torque: np.ndarray
         v_lo, v_hi = (velocity_range if velocity_range is not None
                       else robust_range(velocity, range_percentiles))
     except LimitGridError as err:
-        raise LimitGridError(f"{joint}/{side}: {err}") from None
+        raise LimitGridError(f"{joint}/{side}: {err}: the joint (nearly) never moves in these samples; "
+                             "give limits.grid.explicit_ranges for it or leave it out of limits.joints") from None
     if not (a_hi > a_lo and v_hi > v_lo):
         raise LimitGridError(f"{joint}/{side}: empty range angle [{a_lo}, {a_hi}] "
                              f"velocity [{v_lo}, {v_hi}]")

@@ -14,6 +14,11 @@ Decisions where the paper is silent:
   validation weights kept;
 * determinism: ``torch.manual_seed``, a seeded generator for the shuffles,
   ``torch.use_deterministic_algorithms(True)`` and one intra-op thread while training;
+* the networks compute in float64 (weights, buffers, tanh), with the exported interface in
+  float32 (input cast up, torque cast down at the end): onnxruntime's float32 tanh kernel
+  is an approximation whose error, multiplied by the output scale, reached 2e-4 N m on the
+  demo grids, above the 1e-4 N m agreement the package promises; in float64 both runtimes
+  agree to the final float32 rounding of the torque;
 * export uses the TorchScript exporter (``dynamo=False``) at opset 17: it is about
   five times faster than the dynamo exporter for these tiny graphs and its bytes are
   reproducible, which the package's identical-content check relies on.
@@ -79,7 +84,7 @@ class TrainingResult:
     Attributes
     ----------
     model : LimitMLP
-        Best-validation weights, in eval mode, float32.
+        Best-validation weights, in eval mode, float64 inside, float32 interface.
     train_rmse, validation_rmse : float
         RMSE in N m of the best model on the training and validation split.
     epochs : int
@@ -114,30 +119,30 @@ class LimitMLP(nn.Module):
         super().__init__()
         if not hidden or min(hidden) < 1:
             raise LimitNetworkError(f"hidden layers must be positive widths, got {hidden}")
-        lo = torch.tensor([angle_range[0], velocity_range[0]], dtype=torch.float32)
-        hi = torch.tensor([angle_range[1], velocity_range[1]], dtype=torch.float32)
+        lo = torch.tensor([angle_range[0], velocity_range[0]], dtype=torch.float64)
+        hi = torch.tensor([angle_range[1], velocity_range[1]], dtype=torch.float64)
         if not bool((hi > lo).all()):
             raise LimitNetworkError(f"empty input range {angle_range}, {velocity_range}")
         # x_n = x * in_gain + in_bias maps [lo, hi] to [-1, 1].
         self.register_buffer("in_gain", 2.0 / (hi - lo))
         self.register_buffer("in_bias", -(hi + lo) / (hi - lo))
-        self.register_buffer("out_scale", torch.tensor([float(torque_scale)]))
-        self.register_buffer("out_offset", torch.tensor([float(torque_offset)]))
+        self.register_buffer("out_scale", torch.tensor([float(torque_scale)], dtype=torch.float64))
+        self.register_buffer("out_offset", torch.tensor([float(torque_offset)], dtype=torch.float64))
         layers: list[nn.Module] = []
         width_in = 2
         for width in hidden:
             layers += [nn.Linear(width_in, int(width)), nn.Tanh()]
             width_in = int(width)
         layers.append(nn.Linear(width_in, 1))
-        self.body = nn.Sequential(*layers)
+        self.body = nn.Sequential(*layers).double()
 
     def normalised(self, x: torch.Tensor) -> torch.Tensor:
-        """Network output before de-normalisation, (N, 1)."""
-        return self.body(x * self.in_gain + self.in_bias)
+        """Network output before de-normalisation, (N, 1) float64."""
+        return self.body(x.to(torch.float64) * self.in_gain + self.in_bias)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        """(N, 2) raw (angle rad, velocity rad/s) -> (N, 1) torque, N m."""
-        return self.normalised(x) * self.out_scale + self.out_offset
+        """(N, 2) raw (angle rad, velocity rad/s) -> (N, 1) torque, N m, float32."""
+        return (self.normalised(x) * self.out_scale + self.out_offset).to(torch.float32)
 
 
 @contextmanager
@@ -197,8 +202,8 @@ def train_limit_network(inputs: np.ndarray, targets: np.ndarray, *,
     -------
     TrainingResult
     """
-    inputs = np.asarray(inputs, dtype=np.float32)
-    targets = np.asarray(targets, dtype=np.float32).reshape(-1)
+    inputs = np.asarray(inputs, dtype=np.float64)
+    targets = np.asarray(targets, dtype=np.float64).reshape(-1)
     if inputs.ndim != 2 or inputs.shape[1] != 2 or len(targets) != len(inputs):
         raise LimitNetworkError(f"inputs must be (N, 2) and targets (N,), got {inputs.shape}, "
                                 f"{targets.shape}")
@@ -334,13 +339,9 @@ def check_onnx_agreement(model: LimitMLP, onnx_bytes: bytes, angle_edges: np.nda
 
     The check points are a ``refine``-times finer lattice spanning the grid range
     edge to edge (so it covers cell centres, borders and corners).  Each point may
-    differ by ``tolerance`` plus a float32 rounding slack of
-    8 eps32 (|torque_scale| + |torque|), about 1e-6 relative: both runtimes compute in
-    float32 with different summation orders and tanh kernels, and the difference,
-    a few eps32 in normalised units, is multiplied by the output scale.  For limits
-    of ~100 N m the slack is ~1e-4 N m; measured 2.4e-4 N m for a 1500 N m surface,
-    which a purely absolute 1e-4 N m bound would reject although the export is exact.
-    A wrong export differs by N m, far beyond this.
+    differ by ``tolerance`` plus one float32 rounding of the torque, eps32 |torque|
+    (both runtimes compute in float64 and round the output to float32; at 1500 N m
+    that rounding alone is 1.8e-4 N m). A wrong export differs by N m, far beyond this.
 
     Parameters
     ----------
@@ -364,7 +365,7 @@ def check_onnx_agreement(model: LimitMLP, onnx_bytes: bytes, angle_edges: np.nda
     reference = predict(model, points)
     gap = np.abs(reference - onnx_predict(onnx_bytes, points))
     eps32 = float(np.finfo(np.float32).eps)
-    allowed = tolerance + 8.0 * eps32 * (abs(float(model.out_scale)) + np.abs(reference))
+    allowed = tolerance + eps32 * np.abs(reference)
     difference = float(np.max(gap))
     if not np.all(gap <= allowed):
         worst = int(np.argmax(gap - allowed))

@@ -1,4 +1,4 @@
-"""Mass properties of closed triangle meshes, capping of cut mesh parts, and frame changes.
+"""Mass properties of closed triangle meshes, of the parts of a voxel-partitioned solid, and frame changes.
 
 All quantities are SI: positions in m, volume in m³, density in kg/m³, mass in kg, inertia in
 kg·m². The integrals come from trimesh (``trimesh.triangles.mass_properties``, the divergence
@@ -98,114 +98,186 @@ def mesh_mass_properties(vertices: np.ndarray, faces: np.ndarray, density: float
                           inertia=0.5 * (inertia + inertia.T))
 
 
-def cap_parts(vertices: np.ndarray, faces: np.ndarray, face_part: np.ndarray, n_parts: int
-              ) -> tuple[np.ndarray, list[np.ndarray]]:
-    """Close every part of a segmented closed surface by capping its cut boundaries.
+def interior_voxels(vertices: np.ndarray, faces: np.ndarray, pitch: float, name: str = "mesh"
+                    ) -> np.ndarray:
+    """Centres of the cubic voxels whose centre lies inside a closed triangle surface.
 
-    Every connected cut between two parts A and B is closed by a fan of triangles to the mean
-    of its vertices; A and B build the same fan with opposite winding, so the caps cancel
-    exactly when the parts are added up. A cut that ends where three or more parts meet leaves
-    open spokes on each part; those form a small polygon through the cut centres that is closed
-    by a second fan per part. Only these small polygons differ between neighbours, so the part
-    volumes sum to the mesh volume up to a small residual (see
-    :func:`torquelimits.body.segment_mass_properties`, which reports and removes it). What
-    capping costs in accuracy: the true cut surface is replaced by cones over the cut, which
-    moves mass between neighbours near strongly non-planar cuts.
+    Scan-line test, vectorised over triangles: the grid's (x, y) columns that fall inside each
+    triangle's xy projection are found from the triangle's xy bounding box, the height where the
+    column crosses the triangle is interpolated, and the crossings of every column are sorted by
+    height. Each crossing carries the sign of its face normal's z component, so the winding
+    number between consecutive crossings is a running sum; a centre is inside where it is
+    positive (the union of the solid, also if parts of the surface overlap). A column through
+    a shared edge or vertex is counted by exactly one of the triangles that meet there
+    (rasteriser top-left rule on the counter-clockwise projection), so the count stays exact.
+
+    The grid is anchored at the surface's bounding-box minimum: voxel faces lie at
+    ``min + k * pitch``, centres at ``min + (k - 1/2) * pitch``.
 
     Parameters
     ----------
     vertices : (V, 3) float, m
-    faces : (F, 3) int, a closed surface
-    face_part : (F,) int in [0, n_parts), the part each face belongs to
-    n_parts : int
+    faces : (F, 3) int, a closed surface with outward (counter-clockwise) winding
+    pitch : float, m, voxel edge length
+    name : str, named in error messages
 
     Returns
     -------
-    vertices : (V + C, 3) float, m, input vertices followed by one centre per cap
-    part_faces : list of n_parts arrays (F_k, 3) int into the returned vertices; empty (0, 3)
-        for parts that own no face
+    (N, 3) float, m, voxel centres inside the surface, ordered by column then height
+
+    Raises
+    ------
+    MeshError
+        If a column's signed crossings do not cancel (the surface is not closed).
     """
+    if not np.isfinite(pitch) or pitch <= 0:
+        raise MeshError(f"{name}: voxel pitch must be positive, got {pitch}")
     vertices = np.asarray(vertices, dtype=float)
     faces = np.asarray(faces, dtype=np.int64)
-    face_part = np.asarray(face_part, dtype=np.int64)
-    edges = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
-    edge_part = np.tile(face_part, 3)
-    # Match each directed edge with its reverse to find the part on the other side.
-    n_vertices = len(vertices)
-    key = edges[:, 0] * n_vertices + edges[:, 1]
-    reverse_key = edges[:, 1] * n_vertices + edges[:, 0]
-    order = np.argsort(key)
-    pos = np.clip(np.searchsorted(key[order], reverse_key), 0, len(key) - 1)
-    if not np.all(key[order][pos] == reverse_key):
-        raise MeshError("cannot cap parts: the input surface is not closed")
-    other_part = edge_part[order][pos]
-    cut = other_part != edge_part
-    cut_edges, cut_own, cut_other = edges[cut], edge_part[cut], other_part[cut]
+    tri = vertices[faces]
+    origin = vertices[np.unique(faces)].min(axis=0) - pitch
+    n_cols = np.ceil((vertices[np.unique(faces)].max(axis=0) - origin) / pitch).astype(int) + 1
+    a, b, c = tri[:, 0], tri[:, 1], tri[:, 2]
+    area2 = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])
+    keep = area2 != 0  # vertical triangles are crossed by no column (their neighbours are)
+    a, b, c, area2 = a[keep], b[keep], c[keep], area2[keep]
+    sign = np.sign(area2)
+    # Make every projection counter-clockwise so that the top-left rule is well defined.
+    flip = area2 < 0
+    b, c = np.where(flip[:, None], c, b), np.where(flip[:, None], b, c)
+    xy = np.stack([a, b, c], axis=1)[..., :2]
+    lo = np.ceil((xy.min(axis=1) - origin[:2]) / pitch - 0.5).astype(np.int64)
+    hi = np.floor((xy.max(axis=1) - origin[:2]) / pitch - 0.5).astype(np.int64)
+    span = np.maximum(hi - lo + 1, 0)
+    count = span[:, 0] * span[:, 1]
+    tri_id = np.repeat(np.arange(len(count)), count)
+    local = np.arange(count.sum()) - np.repeat(np.cumsum(count) - count, count)
+    ix = lo[tri_id, 0] + local % span[tri_id, 0]
+    iy = lo[tri_id, 1] + local // span[tri_id, 0]
+    px = origin[0] + (ix + 0.5) * pitch
+    py = origin[1] + (iy + 0.5) * pitch
 
-    points = [vertices]
-    n_points = n_vertices
+    def edge(u: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Edge function of u->v at the column, and whether a zero value counts (top-left)."""
+        u, v = u[tri_id], v[tri_id]
+        # Evaluate from the lexicographically lower endpoint, so that the two triangles on a
+        # shared edge get exactly opposite values (float rounding cannot drop the column).
+        swap = (u[:, 0] > v[:, 0]) | ((u[:, 0] == v[:, 0]) & (u[:, 1] > v[:, 1]))
+        p0, p1 = np.where(swap[:, None], v, u), np.where(swap[:, None], u, v)
+        e = (p1[:, 0] - p0[:, 0]) * (py - p0[:, 1]) - (p1[:, 1] - p0[:, 1]) * (px - p0[:, 0])
+        e = np.where(swap, -e, e)
+        dy, dx = v[:, 1] - u[:, 1], v[:, 0] - u[:, 0]
+        top_left = (dy < 0) | ((dy == 0) & (dx < 0))
+        return e, (e > 0) | ((e == 0) & top_left)
 
-    def add_point(p: np.ndarray) -> int:
-        nonlocal n_points
-        points.append(p[None])
-        n_points += 1
-        return n_points - 1
-
-    # One centre per connected cut between two parts, the same point seen from either side.
-    pair_centre = np.empty(len(cut_edges), dtype=np.int64)
-    low, high = np.minimum(cut_own, cut_other), np.maximum(cut_own, cut_other)
-    for a, b in np.unique(np.stack([low, high], 1), axis=0).reshape(-1, 2):
-        on_pair = np.flatnonzero((low == a) & (high == b))
-        labels = _edge_components(cut_edges[on_pair])
-        for label in np.unique(labels):
-            members = on_pair[labels == label]
-            pair_centre[members] = add_point(vertices[np.unique(cut_edges[members])].mean(axis=0))
-
-    part_faces = []
-    for part in range(n_parts):
-        mine = cut_own == part
-        own, centre = cut_edges[mine], pair_centre[mine]
-        # Fan triangle (b, a, c) closes directed edge (a, b) with the opposite winding.
-        fans = np.column_stack([own[:, 1], own[:, 0], centre]).reshape(-1, 3)
-        pieces = [faces[face_part == part], fans]
-        # A cut that ends where three parts meet leaves open spokes; close them per part.
-        open_edges = _unmatched_edges(np.concatenate(pieces))
-        if len(open_edges):
-            all_points = np.vstack(points)
-            labels = _edge_components(open_edges)
-            for label in np.unique(labels):
-                loop = open_edges[labels == label]
-                c = add_point(all_points[np.unique(loop)].mean(axis=0))
-                pieces.append(np.column_stack([loop[:, 1], loop[:, 0], np.full(len(loop), c)]))
-        part_faces.append(np.concatenate(pieces).reshape(-1, 3))
-    return np.vstack(points), part_faces
-
-
-def _unmatched_edges(faces: np.ndarray) -> np.ndarray:
-    """Directed edges of ``faces`` (with multiplicity) not cancelled by a reversed edge."""
-    if len(faces) == 0:
-        return np.zeros((0, 2), dtype=np.int64)
-    edges = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
-    unique, counts = np.unique(edges, axis=0, return_counts=True)
-    net = dict(zip(map(tuple, unique), counts))
-    rows = []
-    for (a, b), n in net.items():
-        excess = n - net.get((b, a), 0)
-        rows.extend([(a, b)] * max(int(excess), 0))
-    return np.array(rows, dtype=np.int64).reshape(-1, 2)
+    e_ab, in_ab = edge(a, b)
+    e_bc, in_bc = edge(b, c)
+    e_ca, in_ca = edge(c, a)
+    hit = in_ab & in_bc & in_ca
+    tri_id, ix, iy = tri_id[hit], ix[hit], iy[hit]
+    # Barycentric height: each vertex is weighted by the edge function of the opposite edge.
+    total = area2[tri_id] * sign[tri_id]
+    z = (e_bc[hit] * a[tri_id, 2] + e_ca[hit] * b[tri_id, 2] + e_ab[hit] * c[tri_id, 2]) / total
+    column = ix * n_cols[1] + iy
+    order = np.lexsort((z, column))
+    column, z, s = column[order], z[order], sign[tri_id[order]]
+    # Winding number just above each crossing = minus the signed crossings at or below it.
+    starts = np.flatnonzero(np.r_[True, column[1:] != column[:-1]])
+    csum = np.cumsum(s)
+    before = np.repeat(np.r_[0.0, csum[starts[1:] - 1]], np.diff(np.r_[starts, len(column)]))
+    winding = -(csum - before)
+    ends = np.r_[starts[1:], len(column)] - 1
+    if np.any(winding[ends] != 0):
+        raise MeshError(f"{name}: {int(np.sum(winding[ends] != 0))} grid columns cross the surface an "
+                        "unbalanced number of times; the surface is not closed")
+    inside = np.flatnonzero((winding[:-1] > 0) & (column[1:] == column[:-1]))
+    # Half-open [z_k, z_k+1): a centre exactly on a crossing belongs to one interval only.
+    k0 = np.ceil((z[inside] - origin[2]) / pitch - 0.5).astype(np.int64)
+    k1 = np.ceil((z[inside + 1] - origin[2]) / pitch - 0.5).astype(np.int64)
+    n = np.maximum(k1 - k0, 0)
+    run = np.repeat(np.arange(len(n)), n)
+    kz = k0[run] + np.arange(n.sum()) - np.repeat(np.cumsum(n) - n, n)
+    col = column[inside][run]
+    return origin + (np.column_stack([col // n_cols[1], col % n_cols[1], kz]) + 0.5) * pitch
 
 
-def _edge_components(edges: np.ndarray) -> np.ndarray:
-    """Connected-component label of each edge of an (E, 2) edge list (shared vertices join)."""
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
+def voxel_mass_properties(vertices: np.ndarray, faces: np.ndarray, vertex_labels: np.ndarray,
+                          n_labels: int, density: float, pitch: float = 0.004, name: str = "mesh"
+                          ) -> tuple[list[MassProperties], float, int]:
+    """Mass properties of the parts of a closed solid, partitioned through its interior.
 
-    nodes, inverse = np.unique(edges, return_inverse=True)
-    inverse = inverse.reshape(edges.shape)
-    graph = coo_matrix((np.ones(len(edges)), (inverse[:, 0], inverse[:, 1])),
-                       shape=(len(nodes), len(nodes)))
-    _, labels = connected_components(graph, directed=False)
-    return labels[inverse[:, 0]]
+    The solid is filled with cubic voxels (:func:`interior_voxels`); each voxel takes the label
+    of its nearest surface vertex (a k-d tree query), and each part's mass, centre of mass and
+    inertia are summed over its voxels: point masses at the centres plus each cube's own
+    inertia ``m pitch² / 6``. Finally every part is scaled by one common factor, the exact
+    enclosed volume (trimesh, divergence theorem) over the voxel volume, so that the parts add
+    up to exactly ``volume × density``.
+
+    Why the interior: cutting the surface into parts and capping each cut (the earlier method)
+    loses the volume that the caps miss at junctions of three or more parts, about 12 % on a
+    human body mesh. Here every voxel goes to exactly one part, so nothing is lost and the only
+    common error is discretisation. What it costs in accuracy: (1) resolution: the voxel
+    volume differs from the exact volume by O(pitch / thickness) at the surface (the reported
+    factor, ~1e-3 to 1e-2 at 4 mm for a body; the fingers are the thinnest parts), and the
+    centres of mass and inertias carry the same relative error before the scaling;
+    (2) labelling: interior boundaries between parts follow the nearest-skin rule (points
+    equidistant from two parts' skin), not anatomical planes through the joints, and they
+    are resolved to about the vertex spacing of the surface.
+
+    Parameters
+    ----------
+    vertices : (V, 3) float, m
+    faces : (F, 3) int, closed surface, outward winding; vertices that no face uses are ignored
+    vertex_labels : (V,) int in [0, n_labels), the part of each vertex
+    n_labels : int
+    density : float, kg/m³
+    pitch : float, m, voxel edge
+    name : str, named in error messages
+
+    Returns
+    -------
+    parts : list of n_labels MassProperties (zero mass, COM at the origin for empty labels),
+        in the frame of ``vertices``, inertia about each part's centre of mass
+    factor : float, exact volume / voxel volume (the scaling applied)
+    n_voxels : int
+    """
+    from scipy.spatial import cKDTree
+
+    if not np.isfinite(density) or density <= 0:
+        raise MeshError(f"{name}: density must be positive, got {density}")
+    whole = mesh_mass_properties(vertices, faces, density, name=name)
+    vertices = np.asarray(vertices, dtype=float)
+    labels = np.asarray(vertex_labels, dtype=np.int64)
+    if labels.shape != (len(vertices),) or labels.min() < 0 or labels.max() >= n_labels:
+        raise MeshError(f"{name}: vertex labels must be (V,) in [0, {n_labels})")
+    centres = interior_voxels(vertices, faces, pitch, name)
+    if len(centres) == 0:
+        raise MeshError(f"{name}: no voxel centre inside the surface at pitch {pitch} m; use a finer pitch")
+    used = np.unique(np.asarray(faces, dtype=np.int64))
+    _, nearest = cKDTree(vertices[used]).query(centres)
+    label = labels[used[nearest]]
+    # Moments about the whole solid's COM keep the sums well conditioned.
+    r = centres - whole.com
+    count = np.bincount(label, minlength=n_labels).astype(float)
+    first = np.stack([np.bincount(label, r[:, i], n_labels) for i in range(3)], axis=1)
+    second = np.empty((n_labels, 3, 3))
+    for i in range(3):
+        for k in range(i, 3):
+            second[:, i, k] = second[:, k, i] = np.bincount(label, r[:, i] * r[:, k], n_labels)
+    factor = whole.volume / (len(centres) * pitch**3)
+    cell_mass = density * pitch**3 * factor
+    parts = []
+    for b in range(n_labels):
+        if count[b] == 0:
+            parts.append(MassProperties(0.0, 0.0, np.zeros(3), np.zeros((3, 3))))
+            continue
+        mean = first[b] / count[b]
+        moment = cell_mass * (second[b] - count[b] * np.outer(mean, mean))
+        inertia = (np.trace(moment) * np.eye(3) - moment
+                   + count[b] * cell_mass * pitch**2 / 6.0 * np.eye(3))
+        parts.append(MassProperties(volume=count[b] * pitch**3 * factor, mass=count[b] * cell_mass,
+                                    com=whole.com + mean, inertia=0.5 * (inertia + inertia.T)))
+    return parts, float(factor), int(len(centres))
 
 
 def shift_inertia(inertia_com: np.ndarray, mass: np.ndarray, offset: np.ndarray) -> np.ndarray:

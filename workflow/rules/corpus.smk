@@ -8,6 +8,8 @@ rule manifest:
     params:
         corpus=lambda w: CORPORA[w.corpus],
         strict=config["strict"],
+    conda:
+        "../../environment.yml"
     log:
         f"{RESULTS}/logs/{{corpus}}/manifest.log",
     benchmark:

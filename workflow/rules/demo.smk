@@ -4,6 +4,8 @@ rule demo_corpus:
         corpus=directory(config["demo"]["path"]),
     params:
         demo=config["demo"],
+    conda:
+        "../../environment.yml"
     log:
         f"{RESULTS}/logs/demo_corpus.log",
     script:

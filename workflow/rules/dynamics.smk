@@ -14,6 +14,8 @@ rule dynamics:
         qp=config["qp"],
         strict=config["strict"],
     threads: 2
+    conda:
+        "../../environment.yml"
     log:
         f"{RESULTS}/logs/{{corpus}}/dynamics_shard{{shard}}.log",
     benchmark:
@@ -33,6 +35,8 @@ rule clip_summary:
     output:
         summary=f"{RESULTS}/{{corpus}}/clip_summary.parquet",
         rejected=f"{RESULTS}/{{corpus}}/all_rejected_clips.parquet",
+    conda:
+        "../../environment.yml"
     log:
         f"{RESULTS}/logs/{{corpus}}/clip_summary.log",
     script:

@@ -37,6 +37,14 @@ properties:
         body_model: {type: [string, "null"], default: null, description: SMPL-family model file (AMASS).}
         subjects: {type: [string, "null"], default: null, description: "CSV: subject,height_m,mass_kg,gender."}
         shards: {type: integer, minimum: 1, maximum: 10000}
+  body:
+    type: object
+    additionalProperties: false
+    required: [density]
+    properties:
+      density: {type: number, exclusiveMinimum: 0, description: Tissue density (kg/m^3).}
+      cache_dir: {type: string, description: Cache of evaluated body meshes.}
+      anny_data_dir: {type: [string, "null"], description: Anny's model-data cache (null = its default).}
   dynamics:
     type: object
     additionalProperties: false
@@ -66,3 +74,67 @@ properties:
       solver_options: {type: [object, "null"], default: null, description: Options passed to the plugin (null = module defaults).}
       force_tol: {type: number, exclusiveMinimum: 0, description: Largest certified force error (N) of a solved frame.}
       infeasible_rtol: {type: number, minimum: 0, description: Unexplained share of the root wrench above which a frame is infeasible.}
+  limits:
+    type: object
+    additionalProperties: false
+    properties:
+      package_name: {type: [string, "null"], description: null = model.name.}
+      package_version: {type: [string, "null"], description: null = model.version.}
+      models_dir: {type: [string, "null"], description: null = <results>/models.}
+      qp_status_used:
+        type: array
+        items: {enum: [ok, no_contact, infeasible]}
+        description: QP statuses whose frames feed the limits.
+      pool_mirrored_sides: {type: boolean, description: Model left and right together (side "pooled").}
+      joints:
+        type: object
+        description: Model joint -> kind (hinge | ball) and per-side skeleton joint names; replaces the default set.
+        additionalProperties:
+          type: object
+          additionalProperties: false
+          required: [kind, sides]
+          properties:
+            kind: {enum: [hinge, ball]}
+            sides: {type: object, additionalProperties: {type: string}}
+      grid:
+        type: object
+        additionalProperties: false
+        properties:
+          angle_bins: {type: integer, minimum: 2}
+          velocity_bins: {type: integer, minimum: 2}
+          range_percentiles: {type: array, items: {type: number, minimum: 0, maximum: 100}, minItems: 2, maxItems: 2}
+          explicit_ranges: {type: object, description: "joint -> {angle: [lo, hi], velocity: [lo, hi]}"}
+          top_fraction: {type: number, exclusiveMinimum: 0, maximum: 1}
+          count_threshold: {type: integer, minimum: 1}
+          top_k: {type: integer, minimum: 1}
+      training:
+        type: object
+        additionalProperties: false
+        properties:
+          samples_per_cell: {type: integer, minimum: 1}
+          validation_fraction: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1}
+          seed: {type: integer, minimum: 0}
+          hidden_upper: {type: array, items: {type: integer, minimum: 1}}
+          hidden_lower: {type: array, items: {type: integer, minimum: 1}}
+          hidden_magnitude: {type: array, items: {type: integer, minimum: 1}}
+          learning_rate: {type: number, exclusiveMinimum: 0}
+          batch_size: {type: integer, minimum: 1}
+          max_epochs: {type: integer, minimum: 1}
+          patience: {type: integer, minimum: 1}
+          lr_decay_factor: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1}
+          lr_decay_patience: {type: integer, minimum: 0}
+          onnx_opset: {type: integer, minimum: 13}
+          onnx_tolerance_nm: {type: number, exclusiveMinimum: 0}
+      plots:
+        type: object
+        additionalProperties: false
+        properties:
+          max_points: {type: integer, minimum: 0}
+          dpi: {type: integer, minimum: 30}
+  model:
+    type: object
+    additionalProperties: false
+    required: [name, version]
+    properties:
+      name: {type: string, pattern: "^[A-Za-z0-9._-]+$"}
+      version: {type: string, pattern: "^[0-9]+\\.[0-9]+\\.[0-9]+([.-][A-Za-z0-9]+)*$"}

@@ -1,0 +1,178 @@
+"""Benchmark of the whole dynamics stage (prints figures, never asserts).
+
+On a synthetic corpus of at least 200,000 frames (the demo clips, written as BVH and listed
+many times over, so that reading and parsing are part of the stage), run
+:func:`torquelimits.inverse_dynamics.process_shard` as the Snakemake rule does and print:
+* frames per second of each step (read, kinematics, contacts, RNEA, QP, table, write) and
+  of the whole stage, single process;
+* the whole stage with the corpus split into two shards run as two processes at once (what
+  ``snakemake --cores 2`` does with ``qp.threads`` = 1), as aggregate frames per second;
+* peak RSS after a quarter and after all of the clips (it must not grow with clips);
+* the naive way on a slice of the same frames (one Python-level CasADi call per frame, OSQP at
+  its defaults) against the mapped default solver, as a ratio;
+* the accuracy of every configured solver on frames of the corpus against the exact
+  reference (NNLS in pyramid-edge coordinates, ``benchmarks/bench_contact_qp.py``).
+The machine is shared and noisy: quote ratios, and rerun before trusting an absolute figure.
+
+Run:  python benchmarks/bench_dynamics.py [--frames 200000]
+"""
+
+from __future__ import annotations
+
+import argparse
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from torquelimits.anny_body import anny_body_mesh, fit_anny_phenotype
+from torquelimits.body import CMU_ANNY_SEGMENT_MAP, build_body_model, read_body_table, write_body_table
+from torquelimits.contact_qp import DEFAULT_EPS, DEFAULT_SOLVER_OPTIONS, _solve_group, mapped_qp_function
+from torquelimits.contacts import contact_jacobian, pyramid_basis
+from torquelimits.corpus import read_clip
+from torquelimits.demo_corpus import write_demo_corpus
+from torquelimits.inverse_dynamics import DynamicsSettings, clip_dynamics, process_shard
+from torquelimits.rnea import rnea
+
+sys.path.insert(0, str(Path(__file__).parent))
+from bench_contact_qp import reference  # noqa: E402  (the exact NNLS reference)
+
+CORPUS = {"name": "bench", "format": "bvh", "length_unit": 0.056444, "up_axis": "y", "drop_first_frame": "auto"}
+STEPS = ("read", "kinematics", "contacts", "rnea", "qp", "table", "write")
+
+
+def peak_rss_mib() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
+def build_corpus(folder: Path, n_frames: int) -> tuple[pd.DataFrame, Path]:
+    """Demo clips as BVH, a manifest listing them until ``n_frames``, and their bodies."""
+    paths, models = [], []
+    for path in write_demo_corpus(folder, duration_s=6.0):
+        motion = read_clip(path, CORPUS)
+        paths.append((path, motion.subject, motion.n_frames))
+    for subject in pd.read_csv(folder / "subjects.csv").itertuples():
+        skeleton = read_clip(next(p for p, s, _ in paths if s == subject.subject), CORPUS).skeleton
+        phenotype = fit_anny_phenotype(skeleton, height=subject.height_m)
+        model, _ = build_body_model(anny_body_mesh(phenotype), skeleton, CMU_ANNY_SEGMENT_MAP,
+                                    subject=subject.subject)
+        models.append(model)
+    body_path = folder / "bodies.parquet"
+    write_body_table(models, body_path)
+    rows, total, k = [], 0, 0
+    while total < n_frames:
+        path, subject, frames = paths[k % len(paths)]
+        rows.append({"clip_id": f"{path.stem}_{k:04d}", "path": str(path), "subject": subject, "frames": frames})
+        total += frames
+        k += 1
+    return pd.DataFrame(rows), body_path
+
+
+def run_shard(manifest: pd.DataFrame, body_path: Path, out: Path, threads: int) -> tuple[dict, float]:
+    timings: dict[str, float] = {}
+    settings = DynamicsSettings(threads=threads)
+    start = time.perf_counter()
+    process_shard(manifest, CORPUS, read_body_table(body_path), settings, str(out), timings=timings)
+    return timings, time.perf_counter() - start
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--frames", type=int, default=200_000)
+    parser.add_argument("--threads", type=int, default=2, help="QP threads of the single-process run")
+    parser.add_argument("--shard-worker", nargs=3, metavar=("MANIFEST", "BODIES", "OUT"), help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.shard_worker:  # one of the two parallel shard processes
+        manifest, bodies, out = args.shard_worker
+        _, seconds = run_shard(pd.read_parquet(manifest), Path(bodies), Path(out), threads=1)
+        print(seconds)
+        return
+
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(tmp)
+        manifest, body_path = build_corpus(folder, args.frames)
+        frames = int(manifest["frames"].sum())
+        print(f"corpus: {len(manifest)} clips, {frames} frames, 31 joints, CMU-style BVH at 120 Hz")
+
+        # Warm-up (CasADi Function construction per contact count), then the timed runs.
+        run_shard(manifest.iloc[:10], body_path, folder / "warm.parquet", args.threads)
+        quarter = manifest.iloc[: len(manifest) // 4]
+        run_shard(quarter, body_path, folder / "quarter.parquet", args.threads)
+        rss_quarter = peak_rss_mib()
+        timings, seconds = run_shard(manifest, body_path, folder / "all.parquet", args.threads)
+        rss_all = peak_rss_mib()
+        print(f"\nsingle process, QP threads={args.threads}: whole stage {frames / seconds:,.0f} frames/s "
+              f"({seconds:.1f} s)")
+        for step in STEPS:
+            print(f"  {step:<11} {frames / timings[step]:>12,.0f} frames/s  ({timings[step] / frames * 1e6:6.2f} µs/frame)")
+        print(f"peak RSS: {rss_quarter:.0f} MiB after {quarter['frames'].sum()} frames (plus warm-up), "
+              f"{rss_all:.0f} MiB after {frames} frames")
+
+        # Two shards as two processes, as `snakemake --cores 2` runs them.
+        halves = [manifest.iloc[0::2], manifest.iloc[1::2]]
+        workers = []
+        start = time.perf_counter()
+        for k, half in enumerate(halves):
+            half.to_parquet(folder / f"half{k}.parquet")
+            workers.append(subprocess.Popen(
+                [sys.executable, __file__, "--shard-worker", str(folder / f"half{k}.parquet"), str(body_path),
+                 str(folder / f"out{k}.parquet")], stdout=subprocess.PIPE, text=True))
+        worker_seconds = [float(w.communicate()[0].strip().splitlines()[-1]) for w in workers]
+        wall = time.perf_counter() - start
+        print(f"two shard processes (QP threads=1 each): {frames / wall:,.0f} frames/s aggregate "
+              f"({wall:.1f} s wall incl. start-up; shards took {worker_seconds[0]:.1f} s and {worker_seconds[1]:.1f} s)")
+
+        qp_slice(manifest, body_path)
+
+
+def qp_slice(manifest: pd.DataFrame, body_path: Path, n_slice: int = 400) -> None:
+    """Naive vs mapped QP, and solver accuracy, on 4-contact frames of the corpus."""
+    bodies = read_body_table(body_path)
+    wrenches, jacobians = [], []
+    basis = pyramid_basis(1.0, 4)
+    for row in manifest.drop_duplicates("path").itertuples():
+        motion = read_clip(row.path, CORPUS, subject=row.subject)
+        result = clip_dynamics(motion, bodies[row.subject], DynamicsSettings())
+        body = bodies[row.subject]
+        free = rnea(motion.skeleton.parents, motion.skeleton.offsets, body.mass, body.com, body.inertia,
+                    result.kinematics)
+        four = np.flatnonzero(result.active.sum(axis=1) == 4)
+        for t in four:
+            idx = np.flatnonzero(result.active[t])
+            jacobians.append(contact_jacobian(result.contact_points[t:t + 1, idx], result.kinematics.root_position[t:t + 1],
+                                              basis)[0])
+            wrenches.append(free.root_wrench[t])
+    jacobian, wrench = np.array(jacobians[:n_slice]), np.array(wrenches[:n_slice])
+    n = len(wrench)
+    print(f"\nQP on {n} corpus frames with 4 active contacts:")
+    single = mapped_qp_function(4, basis, DEFAULT_EPS, "osqp", {"osqp": {}}, 1, 1)
+    start = time.perf_counter()
+    for t in range(n):
+        single(jacobian[t], wrench[t])
+    naive = (time.perf_counter() - start) / n
+    _solve_group(jacobian, wrench, 4, basis, DEFAULT_EPS, "daqp", None, 1024, 2)  # build outside the timing
+    start = time.perf_counter()
+    _solve_group(jacobian, wrench, 4, basis, DEFAULT_EPS, "daqp", None, 1024, 2)
+    mapped = (time.perf_counter() - start) / n
+    print(f"  naive (one Python call per frame, OSQP defaults) {naive * 1e6:.1f} µs/frame; mapped daqp "
+          f"{mapped * 1e6:.1f} µs/frame; ratio {naive / mapped:.1f}x")
+    ref_objective, ref_lam = reference(jacobian, wrench, 4)
+    settings = {f"{name} (module default)": (name, None) for name in DEFAULT_SOLVER_OPTIONS}
+    settings["osqp (its own defaults)"] = ("osqp", {"osqp": {}})
+    for label, (solver, options) in settings.items():
+        lam, _, _ = _solve_group(jacobian, wrench, 4, basis, DEFAULT_EPS, solver, options, 1024, 2)
+        lam = np.maximum(lam, 0.0)
+        residual = wrench - np.einsum("tij,tj->ti", jacobian, lam)
+        objective = (residual ** 2).sum(1) + DEFAULT_EPS * (lam ** 2).sum(1)
+        force_error = np.abs(np.einsum("ik,tck->tci", basis.directions, (lam - ref_lam).reshape(n, 4, 5))).max()
+        print(f"  {label:<28} max rel objective error {np.max(np.abs(objective - ref_objective) / ref_objective):.1e}, "
+              f"max force error {force_error:.1e} N")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,254 @@
+"""One rigid-body model per subject of a corpus: choose the body mesh, fit it, map it.
+
+BVH corpora (CMU skeleton) get an Anny ``cmu_mb`` body whose phenotype comes from the
+corpus's subjects table (height, mass, gender) or, without a height, from the skeleton's leg
+length (:func:`torquelimits.anny_body.fit_anny_phenotype`). AMASS corpora get the SMPL-family
+body of the corpus's model file (``corpus["body_model"]``) shaped by the clip's ``betas``, the
+same file and betas from which :func:`torquelimits.amass.read_amass` built the skeleton, so the
+mesh and skeleton joints coincide.
+
+Decision: each subject's body is fitted to the skeleton of its first clip (by ``clip_id``);
+CMU and AMASS give one skeleton (one set of betas) per subject, so the choice is immaterial
+there, and reading every clip again here would repeat the manifest stage's work.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from torquelimits.body import (
+    CMU_ANNY_SEGMENT_MAP,
+    DEFAULT_DENSITY,
+    DEFAULT_VOXEL_SIZE,
+    BodyMesh,
+    BodyModel,
+    BodyModelError,
+    build_body_model,
+)
+from torquelimits.corpus import read_clip
+from torquelimits.motion import Skeleton
+
+#: anny's gender axis: 0 = male, 1 = female.
+GENDER_CODES = {"m": 0.0, "male": 0.0, "f": 1.0, "female": 1.0}
+#: SMPL joint indices (shared by SMPL, SMPL-H, SMPL-X) used for facing and contacts.
+SMPL_LEFT_HIP, SMPL_RIGHT_HIP = 1, 2
+SMPL_CONTACTS = {7: "heel_ball", 8: "heel_ball", 10: "toe", 11: "toe", 20: "palm", 21: "palm"}
+SMPL_LEVEL = (7, 8, 10, 11)
+
+
+@dataclass(frozen=True)
+class SubjectInfo:
+    """What a subjects table says about one subject; None where it says nothing.
+
+    Attributes
+    ----------
+    height : float or None, m, stature
+    mass : float or None, kg
+    gender : float or None, anny gender value in [0, 1] (0 male, 1 female)
+    """
+
+    height: float | None = None
+    mass: float | None = None
+    gender: float | None = None
+
+
+@dataclass(frozen=True)
+class SubjectReport:
+    """How one subject's body was built.
+
+    Attributes
+    ----------
+    subject : str
+    clip : str, path of the clip whose skeleton the body was fitted to
+    body_source : str, the mesh's source (anny phenotype or SMPL file and betas)
+    phenotype : dict of anny phenotype values, empty for SMPL bodies
+    volume_factor : float, exact mesh volume / voxel volume (see ``segment_mass_properties``)
+    bones : DataFrame, per-bone report of :func:`torquelimits.body.build_body_model`
+    mesh : BodyMesh, the rest mesh (for plots)
+    """
+
+    subject: str
+    clip: str
+    body_source: str
+    phenotype: dict[str, float]
+    volume_factor: float
+    bones: pd.DataFrame = field(repr=False)
+    mesh: BodyMesh = field(repr=False)
+
+
+def parse_gender(value: Any, where: str) -> float | None:
+    """anny gender value of a table entry: M/male -> 0, F/female -> 1, a number in [0, 1] as is.
+
+    Empty or NaN entries give None. Anything else raises ``BodyModelError`` naming ``where``.
+    """
+    if value is None or (isinstance(value, float) and np.isnan(value)):
+        return None
+    text = str(value).strip().lower()
+    if text in ("", "nan", "none"):
+        return None
+    if text in GENDER_CODES:
+        return GENDER_CODES[text]
+    try:
+        number = float(text)
+    except ValueError:
+        number = np.nan
+    if not 0.0 <= number <= 1.0:
+        raise BodyModelError(f"{where}: gender {value!r} is neither M/F/male/female nor a number in [0, 1]")
+    return number
+
+
+def read_subjects_table(path: str | Path) -> dict[str, SubjectInfo]:
+    """Subjects table (CSV: subject, and any of height_m, mass_kg, gender) keyed by subject.
+
+    Raises
+    ------
+    BodyModelError
+        Missing file or ``subject`` column, duplicate subjects, non-positive or non-numeric
+        height or mass, an unknown gender; the message names the file and subject.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise BodyModelError(f"{path}: subjects table not found")
+    try:
+        table = pd.read_csv(path, dtype={"subject": str})
+    except Exception as error:  # pandas raises several types for a malformed file
+        raise BodyModelError(f"{path}: cannot read subjects table ({error})") from None
+    if "subject" not in table.columns:
+        raise BodyModelError(f"{path}: no 'subject' column (columns: {list(table.columns)})")
+    if table["subject"].duplicated().any():
+        raise BodyModelError(f"{path}: duplicate subjects {sorted(table['subject'][table['subject'].duplicated()])}")
+    info = {}
+    for row in table.to_dict("records"):
+        subject = str(row["subject"]).strip()
+        values = {}
+        for column, key in (("height_m", "height"), ("mass_kg", "mass")):
+            raw = row.get(column)
+            if raw is None or pd.isna(raw):
+                continue
+            try:
+                number = float(raw)
+            except (TypeError, ValueError):
+                number = np.nan
+            if not number > 0:
+                raise BodyModelError(f"{path}: subject {subject}: {column} {raw!r} is not a positive number")
+            values[key] = number
+        info[subject] = SubjectInfo(gender=parse_gender(row.get("gender"), f"{path}: subject {subject}"),
+                                    **values)
+    return info
+
+
+def _first_clips(manifest: pd.DataFrame) -> dict[str, tuple[str, str]]:
+    """(path, clip_id) of each subject's first clip by clip_id, subjects sorted."""
+    for column in ("clip_id", "path", "subject"):
+        if column not in manifest.columns:
+            raise BodyModelError(f"manifest lacks column {column!r}")
+    first = manifest.assign(subject=manifest["subject"].astype(str)).sort_values(["subject", "clip_id"])
+    first = first.groupby("subject", sort=True).head(1)
+    return {row.subject: (str(row.path), str(row.clip_id)) for row in first.itertuples()}
+
+
+def _anny_body(skeleton: Skeleton, info: SubjectInfo, body_config: Mapping[str, Any], density: float
+               ) -> tuple[BodyMesh, dict[str, float]]:
+    from torquelimits.anny_body import anny_body_mesh, fit_anny_phenotype
+
+    anny_data_dir = body_config.get("anny_data_dir")
+    phenotype = fit_anny_phenotype(skeleton, height=info.height, mass=info.mass, gender=info.gender,
+                                   density=density, anny_data_dir=anny_data_dir)
+    return anny_body_mesh(phenotype, body_config.get("cache_dir"), anny_data_dir), phenotype
+
+
+def _smpl_body(skeleton: Skeleton, betas: np.ndarray, model_path: str, clip: str) -> BodyMesh:
+    from torquelimits.smpl_body import load_smpl_model, smpl_body_mesh
+
+    model = load_smpl_model(model_path)
+    # As torquelimits.amass.shaped_joints does: AMASS stores 16 betas, models carry 10 or more,
+    # and only the shared ones shape the skeleton, so only those shape the mesh.
+    n_shape = model["shapedirs"].shape[2]
+    betas = np.asarray(betas, dtype=float).ravel()[:n_shape]
+    return smpl_body_mesh(model, betas, source=f"{model_path} with the betas of {clip}",
+                          segment_names=skeleton.names)
+
+
+def build_subject_model(subject: str, clip_path: str, corpus: Mapping[str, Any],
+                        body_config: Mapping[str, Any], info: SubjectInfo | None = None,
+                        clip_id: str | None = None) -> tuple[BodyModel, SubjectReport]:
+    """Body model of one subject on the skeleton of ``clip_path`` (see the module docstring).
+
+    Parameters
+    ----------
+    subject : str
+    clip_path : str, a clip of the subject, read with :func:`torquelimits.corpus.read_clip`
+    corpus : corpus config entry (format, length_unit, up_axis, body_model, ...)
+    body_config : the ``body`` config (density kg/m³, cache_dir, anny_data_dir, voxel_size m)
+    info : SubjectInfo from the subjects table (BVH corpora only; AMASS bodies come from betas)
+    clip_id : str, for messages
+
+    Raises
+    ------
+    BodyModelError
+        Naming the subject and the file when the body cannot be built.
+    """
+    density = float(body_config.get("density", DEFAULT_DENSITY))
+    voxel_size = float(body_config.get("voxel_size", DEFAULT_VOXEL_SIZE))
+    fmt = corpus.get("format", "bvh")
+    try:
+        motion = read_clip(clip_path, dict(corpus), clip_id=clip_id, subject=subject)
+        skeleton = motion.skeleton
+        if fmt == "amass":
+            if "betas" not in motion.meta:
+                raise BodyModelError(f"{clip_path}: the reader gave no betas")
+            mesh = _smpl_body(skeleton, motion.meta["betas"], str(corpus["body_model"]), clip_path)
+            names = skeleton.names
+            phenotype: dict[str, float] = {}
+            model, bones = build_body_model(
+                mesh, skeleton, {name: (name,) for name in names}, density=density, subject=subject,
+                contact_segments={names[j]: kind for j, kind in SMPL_CONTACTS.items() if j < len(names)},
+                lateral_pair=(names[SMPL_LEFT_HIP], names[SMPL_RIGHT_HIP]), voxel_size=voxel_size,
+                level_segments=[names[j] for j in SMPL_LEVEL if j < len(names)])
+        elif fmt == "bvh":
+            unknown = [name for name in skeleton.names if name not in CMU_ANNY_SEGMENT_MAP]
+            if unknown:  # before the (slow) phenotype fit, which needs the CMU leg bones
+                raise BodyModelError(f"skeleton bone {unknown[0]!r} is not in the segment map of the "
+                                     f"anny cmu_mb body (unknown bones: {unknown})")
+            mesh, phenotype = _anny_body(skeleton, info or SubjectInfo(), body_config, density)
+            model, bones = build_body_model(mesh, skeleton, CMU_ANNY_SEGMENT_MAP, density=density,
+                                            subject=subject, voxel_size=voxel_size)
+        else:
+            raise BodyModelError(f"unknown corpus format {fmt!r}")
+    except Exception as error:  # any failure: say which subject and which file
+        raise BodyModelError(f"subject {subject} ({clip_path}): cannot build the body model: {error}") from error
+    report = SubjectReport(subject=subject, clip=clip_path, body_source=mesh.source, phenotype=phenotype,
+                           volume_factor=float(bones.attrs["volume_factor"]), bones=bones, mesh=mesh)
+    return model, report
+
+
+def build_subject_models(manifest: pd.DataFrame, corpus: Mapping[str, Any], body_config: Mapping[str, Any]
+                         ) -> tuple[list[BodyModel], list[SubjectReport]]:
+    """Body models of every subject of a manifest, subjects in sorted order.
+
+    Parameters
+    ----------
+    manifest : DataFrame with at least clip_id, path, subject (the corpus manifest)
+    corpus : corpus config entry; its ``subjects`` CSV (or null) gives height_m, mass_kg, gender
+    body_config : the ``body`` config: density (kg/m³, default 985), cache_dir, anny_data_dir,
+        voxel_size (m, default 0.004)
+
+    Returns
+    -------
+    models : list of BodyModel, one per subject
+    reports : list of SubjectReport, same order
+    """
+    table = read_subjects_table(corpus["subjects"]) if corpus.get("subjects") else {}
+    models, reports = [], []
+    for subject, (path, clip_id) in _first_clips(manifest).items():
+        model, report = build_subject_model(subject, path, corpus, body_config, table.get(subject),
+                                            clip_id=clip_id)
+        models.append(model)
+        reports.append(report)
+    return models, reports

@@ -1,0 +1,150 @@
+"""The dynamics stage end to end: a body standing still, and a real CMU walk.
+
+Sources of the tolerances:
+- standing still: the only errors are the QP's regulariser (eps ||λ||², a relative wrench error
+  of about eps/σ² < 1e-4) and the filter's end effects (none for a constant signal), so 0.5 %
+  of body weight, as the issue asks, is loose;
+- walking: mean vertical ground force over whole gait cycles equals body weight (momentum
+  balance); 10 % allows for the clip not spanning whole cycles and for mocap noise. Peak
+  sagittal joint moments in walking are about 0.5-2 N·m/kg at hip, knee and ankle (Winter,
+  Biomechanics and Motor Control of Human Movement, 4th ed. 2009, ch. 5: ankle plantarflexor
+  ~1.5, hip ~1, knee ~0.5-1 N·m/kg); we accept 0.3-2.5 N·m/kg for the largest torque
+  component, since ours is the 3-D joint torque of a mesh-based body, not a 2-D link model.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from torquelimits.body import BodyModel
+from torquelimits.bvh import read_bvh
+from torquelimits.inverse_dynamics import DynamicsSettings, clip_dynamics, process_shard, samples_table
+from torquelimits.motion import Motion, MotionError, Skeleton, forward_kinematics
+
+G = 9.81
+
+
+def standing_body() -> tuple[Skeleton, BodyModel]:
+    """Pelvis, trunk and two legs; rods with their mass at mid-bone; feet flat at z = 0."""
+    names = ("Hips", "Spine", "LeftUpLeg", "LeftLeg", "LeftFoot", "RightUpLeg", "RightLeg", "RightFoot")
+    parents = np.array([-1, 0, 0, 2, 3, 0, 5, 6])
+    offsets = np.array([[0, 0, 0], [0, 0, 0.1], [0.1, 0, -0.05], [0, 0, -0.42], [0, 0, -0.42],
+                        [-0.1, 0, -0.05], [0, 0, -0.42], [0, 0, -0.42]], float)
+    end = np.zeros((8, 3))
+    end[1] = [0, 0, 0.6]
+    end[[4, 7]] = [0, -0.15, -0.08]
+    skeleton = Skeleton(names, parents, offsets, end)
+    mass = np.array([10.0, 30.0, 8.0, 3.5, 1.0, 8.0, 3.5, 1.0])
+    com = np.array([[0, 0, -0.02], [0, 0.01, 0.3], [0, 0, -0.2], [0, 0, -0.2], [0, -0.05, -0.05],
+                    [0, 0, -0.2], [0, 0, -0.2], [0, -0.05, -0.05]], float)
+    inertia = np.stack([np.diag([0.1, 0.1, 0.05]) * m / 10 for m in mass])
+    sole = np.array([[0.0, 0.05, -0.08], [0.0, -0.15, -0.08], [0.03, -0.1, -0.08], [-0.03, -0.1, -0.08]])
+    body = BodyModel(names, parents, mass, com, inertia, {"LeftFoot": sole, "RightFoot": sole},
+                     total_mass=float(mass.sum()), height=1.6, subject="s")
+    return skeleton, body
+
+
+def still_motion(skeleton: Skeleton, n_frames: int = 120) -> Motion:
+    root = np.tile([0.0, 0.0, 0.05 + 0.84 + 0.08], (n_frames, 1))
+    rotations = np.tile([0.0, 0.0, 0.0, 1.0], (n_frames, skeleton.n_joints, 1))
+    return Motion(skeleton, root, rotations, 120.0, "still", "s", "still.bvh")
+
+
+def test_standing_still_ground_force_is_weight_and_torques_are_static_gravity_torques():
+    skeleton, body = standing_body()
+    motion = still_motion(skeleton)
+    result = clip_dynamics(motion, body, DynamicsSettings())
+    assert np.all(result.status == "ok")
+    assert result.active.all(), "all eight sole points are on the ground and still"
+    weight = body.total_mass * G
+    total = np.nansum(result.forces, axis=1)
+    np.testing.assert_allclose(total[:, 2], weight, rtol=5e-3)
+    np.testing.assert_allclose(total[:, :2], 0.0, atol=5e-3 * weight)
+
+    # Independent static equilibrium of each subtree: τ_j balances gravity and ground forces
+    # below joint j, all moments about joint j (world axes = segment axes at rest).
+    positions, orientations = forward_kinematics(skeleton, motion.root_position, motion.rotations)
+    coms = positions + np.einsum("tjab,jb->tja", orientations, body.com)
+    frame = 60
+    for j in range(1, skeleton.n_joints):
+        subtree = [k for k in range(skeleton.n_joints) if _is_descendant(skeleton.parents, k, j)]
+        moment = np.zeros(3)
+        for k in subtree:
+            moment += np.cross(coms[frame, k] - positions[frame, j], [0, 0, -body.mass[k] * G])
+        for c, segment in enumerate(result.contact_segments):
+            if segment in subtree:
+                moment += np.cross(result.contact_points[frame, c] - positions[frame, j], result.forces[frame, c])
+        np.testing.assert_allclose(result.joint_torques[frame, j], -moment, atol=1e-6 * weight)
+
+
+def _is_descendant(parents: np.ndarray, k: int, j: int) -> bool:
+    while k != -1:
+        if k == j:
+            return True
+        k = parents[k]
+    return False
+
+
+def test_skeleton_without_feet_is_a_clear_error():
+    skeleton, body = standing_body()
+    names = tuple(n.replace("Foot", "Paw") for n in skeleton.names)
+    footless = Skeleton(names, skeleton.parents, skeleton.offsets, skeleton.end_offsets)
+    body = BodyModel(names, body.parents, body.mass, body.com, body.inertia, {}, body.total_mass, 1.6, "s")
+    with pytest.raises(MotionError, match="still.bvh: skeleton has no foot segment"):
+        clip_dynamics(still_motion(footless), body, DynamicsSettings())
+
+
+def test_too_short_clip_and_nan_frames_are_rejected_not_nan_torques(tmp_path):
+    import pandas as pd
+
+    from torquelimits.bvh import write_bvh
+
+    skeleton, body = standing_body()
+    # BVH files of the standing body: a good one, a short one, one with NaN in a frame.
+    good = still_motion(skeleton)
+    write_bvh(good, tmp_path / "s_good.bvh", up_axis="z")
+    write_bvh(Motion(skeleton, good.root_position[:8], good.rotations[:8], 120.0), tmp_path / "s_short.bvh",
+              up_axis="z")
+    text = (tmp_path / "s_good.bvh").read_text().splitlines()
+    text[-10] = " ".join(["nan"] + text[-10].split()[1:])
+    (tmp_path / "s_nan.bvh").write_text("\n".join(text))
+    corpus = {"name": "t", "path": str(tmp_path), "format": "bvh", "length_unit": 1.0, "up_axis": "z",
+              "drop_first_frame": False}
+    manifest = pd.DataFrame({"clip_id": ["s_good", "s_short", "s_nan"],
+                             "path": [str(tmp_path / f"{c}.bvh") for c in ("s_good", "s_short", "s_nan")],
+                             "subject": ["s", "s", "s"]})
+    out = tmp_path / "samples.parquet"
+    summaries, rejected = process_shard(manifest, corpus, {"s": body}, DynamicsSettings(), str(out))
+    assert list(summaries["clip"]) == ["s_good"]
+    reasons = dict(zip(rejected["clip_id"], rejected["reason"]))
+    assert "s_short.bvh" in reasons["s_short"] and "frames" in reasons["s_short"]
+    assert "s_nan.bvh" in reasons["s_nan"] and "NaN" in reasons["s_nan"]
+    samples = pd.read_parquet(out)
+    assert len(samples) == 120 * 7 and np.isfinite(samples[["tau_x", "tau_y", "tau_z"]].to_numpy()).all()
+    with pytest.raises(MotionError):
+        process_shard(manifest, corpus, {"s": body}, DynamicsSettings(), str(out), strict=True)
+
+
+@pytest.fixture(scope="module")
+def cmu_walk_dynamics(cmu_walk, anny_cmu_body):
+    motion = read_bvh(cmu_walk, length_unit=0.0254 / 0.45)
+    body = anny_cmu_body(motion.skeleton, height=1.75)  # mocap subject 02: no height given; adult male
+    return motion, body, clip_dynamics(motion, body, DynamicsSettings())
+
+
+def test_cmu_walk_mean_vertical_ground_force_is_body_weight(cmu_walk_dynamics):
+    motion, body, result = cmu_walk_dynamics
+    assert np.mean(result.status == "ok") > 0.8
+    vertical = np.nansum(np.where(result.active, result.forces[..., 2], 0.0), axis=1)
+    assert abs(vertical.mean() / (body.total_mass * G) - 1.0) < 0.10
+
+
+def test_cmu_walk_joint_torque_peaks_in_published_range(cmu_walk_dynamics):
+    motion, body, result = cmu_walk_dynamics
+    table = samples_table(motion, result, "cmu").to_pandas()
+    ok = table[table["qp_status"] == "ok"]
+    for joint in ("LeftUpLeg", "RightUpLeg", "LeftLeg", "RightLeg", "LeftFoot", "RightFoot"):
+        tau = ok.loc[ok["joint"] == joint, ["tau_x", "tau_y", "tau_z"]].to_numpy()
+        peak = np.percentile(np.abs(tau).max(axis=1), 99) / body.total_mass  # robust peak, N·m/kg
+        assert 0.3 < peak < 2.5, (joint, peak)

@@ -1,0 +1,120 @@
+"""SMPL-family model files: .npz and restricted .pkl (chumpy without chumpy), shaping, bad input."""
+
+import os
+import pickle
+import sys
+import types
+
+import numpy as np
+import pytest
+import trimesh
+
+from torquelimits.body import build_body_model
+from torquelimits.smpl_body import (
+    CMU_SMPL_SEGMENT_MAP, SMPL_JOINTS, SMPLModelError, load_smpl_model, smpl_body_mesh)
+
+
+def synthetic_model(n_shape=10):
+    """A closed 0.3 x 1.7 x 0.2 m box (Y up) with 24 joints along it and one-hot weights."""
+    box = trimesh.creation.box(extents=[0.3, 1.7, 0.2])
+    for _ in range(3):
+        box = box.subdivide()
+    v = np.array(box.vertices)
+    rng = np.random.default_rng(1)
+    joints = np.column_stack([rng.uniform(-0.1, 0.1, 24), np.linspace(0.8, -0.8, 24), np.zeros(24)])
+    joints[1], joints[2] = [0.1, 0.0, 0.0], [-0.1, 0.0, 0.0]  # left/right hip fix the facing
+    nearest = np.argmin(np.linalg.norm(v[:, None] - joints[None], axis=2), axis=1)
+    weights = np.eye(24)[nearest]
+    regressor = np.zeros((24, len(v)))
+    for j in range(24):
+        close = np.argsort(np.linalg.norm(v - joints[j], axis=1))[:4]
+        regressor[j, close] = 0.25
+    shapedirs = np.zeros((len(v), 3, n_shape))
+    shapedirs[:, 1, 0] = 0.05 * v[:, 1]  # beta 0 makes the body taller
+    kintree = np.vstack([np.r_[-1, np.arange(23)], np.arange(24)]).astype(np.int64)
+    return dict(v_template=v, shapedirs=shapedirs, J_regressor=regressor, weights=weights,
+                f=np.array(box.faces, dtype=np.uint32), kintree_table=kintree)
+
+
+def write_chumpy_pickle(model, path):
+    """Pickle the model the way the original SMPL .pkl files are: shapedirs as a chumpy array."""
+    module = types.ModuleType("chumpy.ch")
+
+    class Ch:
+        def __init__(self, x):
+            self.x = x
+
+        def __getstate__(self):
+            return {"x": self.x, "_depends_on_deps": {}}
+
+    Ch.__module__, Ch.__qualname__ = "chumpy.ch", "Ch"
+    module.Ch = Ch
+    parent = types.ModuleType("chumpy")
+    parent.ch = module
+    sys.modules["chumpy"], sys.modules["chumpy.ch"] = parent, module
+    try:
+        data = dict(model, shapedirs=Ch(model["shapedirs"]))
+        path.write_bytes(pickle.dumps(data, protocol=2))
+    finally:
+        del sys.modules["chumpy.ch"], sys.modules["chumpy"]
+
+
+def test_npz_and_pkl_agree(tmp_path):
+    model = synthetic_model()
+    np.savez(tmp_path / "m.npz", **model)
+    write_chumpy_pickle(model, tmp_path / "m.pkl")
+    a, b = load_smpl_model(tmp_path / "m.npz"), load_smpl_model(tmp_path / "m.pkl")
+    for key in ("v_template", "shapedirs", "J_regressor", "weights", "f"):
+        np.testing.assert_array_equal(a[key], b[key])
+    assert "chumpy" not in sys.modules
+
+
+def test_betas_shape_the_body_and_joints(tmp_path):
+    model = synthetic_model()
+    flat = smpl_body_mesh(model, np.zeros(10))
+    tall = smpl_body_mesh(model, np.r_[2.0, np.zeros(9)])
+    np.testing.assert_allclose(tall.height, flat.height * 1.1, rtol=1e-12)
+    np.testing.assert_allclose(flat.joints[:, 2], (model["J_regressor"] @ model["v_template"])[:, 1])
+    with pytest.raises(SMPLModelError, match="11 betas but the model has 10"):
+        smpl_body_mesh(model, np.zeros(11), source="m.npz")
+
+
+def test_body_model_from_smpl_on_cmu_skeleton(cmu_walk):
+    from torquelimits.bvh import read_bvh
+
+    skeleton = read_bvh(cmu_walk, length_unit=0.056444, up_axis="y").skeleton
+    mesh = smpl_body_mesh(synthetic_model(), np.zeros(10))
+    body, report = build_body_model(mesh, skeleton, CMU_SMPL_SEGMENT_MAP, density=985.0,
+                                    contact_segments={})
+    np.testing.assert_allclose(body.total_mass, 985.0 * 0.3 * 1.7 * 0.2, rtol=1e-9)
+    assert body.mass[skeleton.index("LHipJoint")] == 0.0
+    assert len(SMPL_JOINTS) == 24
+
+
+def test_bad_files(tmp_path):
+    with pytest.raises(SMPLModelError, match="missing.npz: SMPL model file not found"):
+        load_smpl_model(tmp_path / "missing.npz")
+    (tmp_path / "corrupt.npz").write_bytes(b"garbage")
+    with pytest.raises(SMPLModelError, match="corrupt.npz"):
+        load_smpl_model(tmp_path / "corrupt.npz")
+    model = synthetic_model()
+    np.savez(tmp_path / "nof.npz", **{k: v for k, v in model.items() if k != "f"})
+    with pytest.raises(SMPLModelError, match="nof.npz: missing array 'f'"):
+        load_smpl_model(tmp_path / "nof.npz")
+
+    class Evil:
+        def __reduce__(self):
+            return (os.system, ("echo pwned",))
+
+    (tmp_path / "evil.pkl").write_bytes(pickle.dumps({"v_template": Evil()}))
+    with pytest.raises(SMPLModelError, match="evil.pkl.*refusing to load"):
+        load_smpl_model(tmp_path / "evil.pkl")
+
+
+def test_segment_names_keep_every_joint():
+    model = synthetic_model()
+    names = tuple(f"joint{j:02d}" for j in range(24))
+    mesh = smpl_body_mesh(model, np.zeros(10), segment_names=names)
+    assert mesh.segment_names == names
+    with pytest.raises(SMPLModelError, match="m.npz: 3 segment names for 24 joints"):
+        smpl_body_mesh(model, np.zeros(10), source="m.npz", segment_names=names[:3])

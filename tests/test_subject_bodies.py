@@ -1,0 +1,106 @@
+"""Per-subject body models: subjects tables, the Anny path on a CMU clip, the SMPL path on an AMASS clip."""
+
+import numpy as np
+import pandas as pd
+import pytest
+import trimesh
+
+from torquelimits.body import BodyModelError
+from torquelimits.subject_bodies import (
+    SubjectInfo, build_subject_models, parse_gender, read_subjects_table)
+
+RHO = 985.0
+CMU = dict(name="cmu", format="bvh", length_unit=0.056444, up_axis="y", frame_rate=None,
+           drop_first_frame="auto", body_model=None, subjects=None, shards=1)
+
+
+def manifest_of(paths, subjects):
+    return pd.DataFrame({"clip_id": [p.stem for p in paths], "path": [str(p) for p in paths],
+                         "subject": subjects})
+
+
+def test_subjects_table_parsing(tmp_path):
+    path = tmp_path / "subjects.csv"
+    path.write_text("subject,height_m,mass_kg,gender\n02,1.75,70,M\n01,,,female\n07,1.6,,0.3\n")
+    table = read_subjects_table(path)
+    assert table["02"] == SubjectInfo(height=1.75, mass=70.0, gender=0.0)
+    assert table["01"] == SubjectInfo(gender=1.0)
+    assert table["07"] == SubjectInfo(height=1.6, gender=0.3)
+    assert parse_gender(float("nan"), "x") is None
+    with pytest.raises(BodyModelError, match="subjects.csv: subject 9: gender 'X'"):
+        path.write_text("subject,gender\n9,X\n")
+        read_subjects_table(path)
+    with pytest.raises(BodyModelError, match="subject 9: height_m '-1.0' is not a positive number|height_m"):
+        path.write_text("subject,height_m\n9,-1\n")
+        read_subjects_table(path)
+    with pytest.raises(BodyModelError, match="missing.csv: subjects table not found"):
+        read_subjects_table(tmp_path / "missing.csv")
+
+
+def test_cmu_subject_on_anny(tmp_path, cmu_walk):
+    pytest.importorskip("anny")
+    subjects = tmp_path / "subjects.csv"
+    subjects.write_text("subject,height_m,mass_kg,gender\n02,,,M\n")
+    corpus = dict(CMU, subjects=str(subjects))
+    models, reports = build_subject_models(manifest_of([cmu_walk], ["02"]), corpus,
+                                           dict(density=RHO, cache_dir=str(tmp_path / "cache")))
+    (model,), (report,) = models, reports
+    assert model.subject == "02" and report.phenotype["gender"] == 0.0
+    # Height from the leg length (no height in the table): about 1.72 m, an adult BMI.
+    assert 1.65 < model.height < 1.80 and 18.5 < model.bmi < 30
+    assert abs(report.volume_factor - 1) < 0.01
+    np.testing.assert_allclose(model.mass.sum(), model.total_mass, rtol=1e-12)
+
+
+def test_unknown_bone_names_subject_and_file(tmp_path):
+    pytest.importorskip("anny")
+    bvh = tmp_path / "s9_01.bvh"
+    bvh.write_text("HIERARCHY\nROOT Pelvis\n{\n OFFSET 0 0 0\n CHANNELS 6 Xposition Yposition Zposition "
+                   "Zrotation Xrotation Yrotation\n JOINT Knee\n {\n  OFFSET 0 -10 0\n  CHANNELS 3 Zrotation "
+                   "Xrotation Yrotation\n  End Site\n  {\n   OFFSET 0 -10 0\n  }\n }\n}\nMOTION\nFrames: 3\n"
+                   "Frame Time: 0.01\n" + "0 20 0 0 0 0 0 0 0\n" * 3)
+    with pytest.raises(BodyModelError, match=r"subject s9 \(.*s9_01.bvh\).*'Pelvis' is not in the segment map"):
+        build_subject_models(manifest_of([bvh], ["s9"]), dict(CMU, drop_first_frame=False), dict(density=RHO))
+
+
+def synthetic_smpl(n_shape=10):
+    """A closed 0.3 x 1.7 x 0.2 m box (Y up) with 24 SMPL joints along it and one-hot weights."""
+    box = trimesh.creation.box(extents=[0.3, 1.7, 0.2])
+    for _ in range(3):
+        box = box.subdivide()
+    v = np.array(box.vertices)
+    rng = np.random.default_rng(1)
+    joints = np.column_stack([rng.uniform(-0.1, 0.1, 24), np.linspace(0.8, -0.8, 24), np.zeros(24)])
+    joints[1], joints[2] = [0.1, 0.0, 0.0], [-0.1, 0.0, 0.0]
+    nearest = np.argmin(np.linalg.norm(v[:, None] - joints[None], axis=2), axis=1)
+    regressor = np.zeros((24, len(v)))
+    for j in range(24):
+        regressor[j, np.argsort(np.linalg.norm(v - joints[j], axis=1))[:4]] = 0.25
+    shapedirs = np.zeros((len(v), 3, n_shape))
+    shapedirs[:, 1, 0] = 0.05 * v[:, 1]  # beta 0 makes the body taller
+    parents = np.r_[-1, 0, 0, 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 9, 9, 12, 13, 14, 16, 17, 18, 19, 20, 21]
+    return dict(v_template=v, shapedirs=shapedirs, J_regressor=regressor, weights=np.eye(24)[nearest],
+                f=np.array(box.faces, dtype=np.int64), kintree_table=np.vstack([parents, np.arange(24)]))
+
+
+def test_amass_subject_on_its_smpl_body(tmp_path):
+    model_path = tmp_path / "smpl_test.npz"
+    smpl = synthetic_smpl()
+    np.savez(model_path, **smpl)
+    clip = tmp_path / "s1" / "walk.npz"
+    clip.parent.mkdir()
+    betas = np.r_[2.0, np.zeros(15)]  # AMASS stores 16 betas; the model has 10
+    np.savez(clip, poses=np.zeros((5, 72)), trans=np.zeros((5, 3)), betas=betas, mocap_framerate=60.0)
+    corpus = dict(name="amass", path=str(tmp_path), format="amass", body_model=str(model_path), frame_rate=None,
+                  subjects=None, shards=1)
+    (model,), (report,) = build_subject_models(manifest_of([clip], ["s1"]), corpus, dict(density=RHO))
+    # The shaped box is 1.1 x taller: mass = volume x density exactly, height from the betas.
+    np.testing.assert_allclose(model.total_mass, RHO * 0.3 * 1.7 * 1.1 * 0.2, rtol=1e-9)
+    np.testing.assert_allclose(model.height, 1.7 * 1.1, rtol=1e-9)
+    assert report.phenotype == {} and str(model_path) in report.body_source
+    # Mesh and skeleton come from the same file and betas: nothing is stretched.
+    ratios = report.bones["length_ratio"].dropna()
+    np.testing.assert_allclose(ratios, 1.0, rtol=1e-9)
+    bad = dict(corpus, body_model=str(tmp_path / "nope.npz"))
+    with pytest.raises(BodyModelError, match="subject s1 .*walk.npz.*nope.npz"):
+        build_subject_models(manifest_of([clip], ["s1"]), bad, dict(density=RHO))
