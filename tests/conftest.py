@@ -29,14 +29,15 @@ def cmu_walk(shared_dir: Path) -> Path:
 
 
 @pytest.fixture(scope="session")
-def anny_cmu_body():
-    """Build an Anny body on a CMU skeleton (the first build on a machine takes about a minute)."""
-    from torquelimits.anny_body import anny_body_mesh, fit_anny_phenotype
-    from torquelimits.body import CMU_ANNY_SEGMENT_MAP, build_body_model
+def cmu_walk_body(cmu_walk):
+    """The Anny body of CMU subject 02 (the first build on a machine takes about a minute).
 
-    def build(skeleton, height=None, mass=None):
-        phenotype = fit_anny_phenotype(skeleton, height=height, mass=mass)
-        model, _ = build_body_model(anny_body_mesh(phenotype), skeleton, CMU_ANNY_SEGMENT_MAP, subject="cmu")
-        return model
+    Subject 02 has no published stature; 1.75 m is typical of an adult male, and the mocap leg
+    length gives 1.72 m (``subject_bodies``), so either is a fair test body.
+    """
+    from torquelimits.subject_bodies import SubjectInfo, build_subject_model
 
-    return build
+    corpus = {"name": "cmu", "format": "bvh", "length_unit": 0.0254 / 0.45, "up_axis": "y"}
+    model, _ = build_subject_model("02", str(cmu_walk), corpus, {"density": 985.0},
+                                   info=SubjectInfo(height=1.75, gender=0.0))
+    return model

@@ -7,56 +7,87 @@ import pytest
 
 from torquelimits.contacts import (
     contact_jacobian,
+    GroundPlane,
     detect_contacts,
-    estimate_ground_height,
+    estimate_ground,
     pyramid_basis,
 )
 
 
-def _walking_like_heights(rng: np.random.Generator, ground: float) -> np.ndarray:
-    """Heel/toe heights of two feet over 4 gait cycles at 120 Hz, plus mocap noise.
+def _walking_points(rng: np.random.Generator, ground: float, slope=(0.0, 0.0)) -> tuple[np.ndarray, np.ndarray]:
+    """Heel/toe points of two feet over 4 gait cycles at 120 Hz walking along +Y at 1.2 m/s.
 
-    Each foot is on the ground 60 % of its cycle (stance) and lifted up to 0.15 m in
-    swing; the feet are half a cycle apart, so one is always down, as in walking.
+    Each foot is on the ground 60 % of its cycle (stance, planted where it landed) and lifted
+    up to 0.15 m in swing; the feet are half a cycle apart, so one is always down. Returns
+    positions (T, 4, 3) and velocities by finite differences, with 3 mm mocap noise.
     """
     t = np.arange(480) / 120.0
     phase = (t / 1.0)[:, None] + np.array([0.0, 0.0, 0.5, 0.5])[None, :]
     swing = (phase % 1.0) > 0.6
     lift = np.where(swing, 0.15 * np.sin(np.pi * ((phase % 1.0) - 0.6) / 0.4), 0.0)
-    return ground + lift + rng.normal(0.0, 0.003, lift.shape)
+    step = np.floor(phase)  # planted at the position of its cycle's landing
+    y = 1.2 * np.where(swing, t[:, None], step) + np.array([0.0, 0.15, 0.0, 0.15])
+    x = np.broadcast_to(np.array([-0.1, -0.1, 0.1, 0.1]), y.shape)
+    z = ground + slope[0] * x + slope[1] * y + lift
+    points = np.stack([x, y, z], axis=-1) + rng.normal(0.0, 0.003, (*y.shape, 3))
+    return points, np.gradient(points, 1 / 120.0, axis=0)
 
 
-def test_ground_height_recovers_offset_floor_despite_flight_and_glitches() -> None:
+def test_ground_recovers_offset_level_floor_despite_flight_and_glitches() -> None:
     rng = np.random.default_rng(3)
-    heights = _walking_like_heights(rng, ground=0.372)
-    # A flight phase (jump): all points 0.2-0.4 m up for 15 % of the frames.
-    heights[100:172] += 0.3
+    points, velocity = _walking_points(rng, ground=0.372)
+    # A flight phase (jump): all points 0.3 m up for 15 % of the frames.
+    points[100:172, :, 2] += 0.3
     # Marker glitches: 1 % of frames with a point 0.5 m below the floor.
-    glitch = rng.choice(heights.shape[0], size=5, replace=False)
-    heights[glitch, 0] -= 0.5
-    estimate = estimate_ground_height(heights)
+    glitch = rng.choice(points.shape[0], size=5, replace=False)
+    points[glitch, 0, 2] -= 0.5
+    ground = estimate_ground(points, velocity)
     # Bias of a low percentile of Gaussian noise (sigma 3 mm) is ~ -1.6 sigma = 5 mm.
-    assert abs(estimate - 0.372) < 0.008
+    assert abs(ground.height_above(np.array([0.0, 2.0, 0.372]))) < 0.008
+    assert np.hypot(*ground.slope) < 0.005
     # The minimum would have been fooled by the glitches.
-    assert heights.min() < 0.372 - 0.4
+    assert points[..., 2].min() < 0.372 - 0.4
+
+
+def test_ground_recovers_a_tilted_floor_along_the_walk() -> None:
+    """A 1.5 cm/m tilt along the walk (as in CMU 02_01) is found; across it stays level."""
+    points, velocity = _walking_points(np.random.default_rng(4), ground=0.0, slope=(0.0, 0.015))
+    ground = estimate_ground(points, velocity)
+    np.testing.assert_allclose(ground.slope, [0.0, 0.015], atol=1.5e-3)
+    planted = np.abs(velocity[..., 1]) < 0.3
+    # Planted points sit on the plane to within the noise (4 sigma = 1.2 cm) plus the low
+    # percentile's bias (5 mm); a level ground would leave them up to 7 cm off.
+    assert np.abs(ground.height_above(points)[planted]).max() < 0.02
+    assert np.abs(GroundPlane.level(ground.height).height_above(points)[planted]).max() > 0.05
+
+
+def test_ground_of_a_subject_standing_in_place_is_level() -> None:
+    rng = np.random.default_rng(5)
+    points = np.zeros((200, 4, 3))
+    points[..., :2] = [[-0.1, 0.0], [-0.1, 0.2], [0.1, 0.0], [0.1, 0.2]]
+    points[..., 2] = 0.05 + 0.01 * points[..., 1]  # heel-to-toe difference, not a floor tilt
+    points += rng.normal(0.0, 0.002, points.shape)
+    ground = estimate_ground(points, np.zeros_like(points))
+    np.testing.assert_array_equal(ground.slope, [0.0, 0.0])
+    assert abs(ground.height - 0.05) < 0.006
 
 
 @pytest.mark.parametrize(
     "bad, message",
     [
-        (np.zeros((0, 3)), "shape"),
-        (np.zeros(5), "shape"),
-        (np.array([[0.0, np.nan], [0.0, 0.0]]), "non-finite"),
+        (np.zeros((0, 3, 3)), "shape"),
+        (np.zeros((5, 3)), "shape"),
+        (np.array([[[0.0, 0.0, np.nan]], [[0.0, 0.0, 0.0]]]), "non-finite"),
     ],
 )
-def test_ground_height_rejects_bad_input(bad: np.ndarray, message: str) -> None:
+def test_ground_rejects_bad_input(bad: np.ndarray, message: str) -> None:
     with pytest.raises(ValueError, match=message):
-        estimate_ground_height(bad)
+        estimate_ground(bad, np.zeros_like(bad))
 
 
-def test_ground_height_rejects_bad_percentile() -> None:
+def test_ground_rejects_bad_percentile() -> None:
     with pytest.raises(ValueError, match="percentile"):
-        estimate_ground_height(np.zeros((3, 2)), percentile=150.0)
+        estimate_ground(np.zeros((3, 2, 3)), np.zeros((3, 2, 3)), percentile=150.0)
 
 
 def test_detect_contacts_requires_low_and_slow() -> None:
@@ -73,6 +104,10 @@ def test_detect_contacts_requires_low_and_slow() -> None:
     # On the ground and still; 3 cm up moving 0.3 m/s; 10 cm up (too high);
     # below the ground but sliding at 1.41 m/s (too fast).
     np.testing.assert_array_equal(flags, [[True, True, False, False]])
+    # A tilted ground measures height along Z from the plane under each point.
+    tilted = GroundPlane(0.1, np.array([0.5, 0.0]), np.zeros(2))
+    shifted = points + np.array([0.2, 0.0, 0.1])  # 0.2 m along x: the plane is 0.1 m higher there
+    np.testing.assert_array_equal(detect_contacts(shifted, velocity, tilted, 0.04, 0.5), flags)
 
 
 def test_detect_contacts_thresholds_are_inclusive_and_speed_is_3d() -> None:

@@ -127,10 +127,9 @@ def test_too_short_clip_and_nan_frames_are_rejected_not_nan_torques(tmp_path):
 
 
 @pytest.fixture(scope="module")
-def cmu_walk_dynamics(cmu_walk, anny_cmu_body):
+def cmu_walk_dynamics(cmu_walk, cmu_walk_body):
     motion = read_bvh(cmu_walk, length_unit=0.0254 / 0.45)
-    body = anny_cmu_body(motion.skeleton, height=1.75)  # mocap subject 02: no height given; adult male
-    return motion, body, clip_dynamics(motion, body, DynamicsSettings())
+    return motion, cmu_walk_body, clip_dynamics(motion, cmu_walk_body, DynamicsSettings())
 
 
 def test_cmu_walk_mean_vertical_ground_force_is_body_weight(cmu_walk_dynamics):

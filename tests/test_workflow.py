@@ -59,7 +59,8 @@ def test_workflow_publishes_a_complete_verified_package(workflow_run):
             assert len(onnx) == len(limits)
     key = ["joint", "side", "angle_index", "velocity_index"]
     hinge = grids.pivot_table(index=key, columns="limit", values="value").dropna()
-    assert (hinge["lower"] <= hinge["upper"]).all()
+    # A cell of exactly top_k samples averages the same samples on both sides: equal up to rounding.
+    assert (hinge["lower"] <= hinge["upper"] + 1e-9 * hinge["upper"].abs()).all()
     assert (package / "MODEL_CARD.md").is_file()
     summary = pd.read_parquet(workdir / "results" / "demo" / "clip_summary.parquet")
     assert len(summary) == 10 and (summary["frames_failed"] == 0).all()
@@ -88,7 +89,8 @@ def test_invalid_config_names_the_bad_key(tmp_path):
     (tmp_path / "config.yaml").write_text(yaml.safe_dump(config))
     result = run_workflow(tmp_path, "-n")
     assert result.returncode != 0
-    assert "solver" in result.stderr and "cvxpy" in result.stderr
+    output = result.stdout + result.stderr
+    assert "['qp']['solver']" in output and "cvxpy" in output
 
 
 def test_lint_is_clean():

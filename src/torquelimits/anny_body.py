@@ -175,8 +175,10 @@ def fit_anny_phenotype(skeleton: Skeleton | None = None, height: float | None = 
     is 0.838 m, which gives an anny body of 1.72 m (01: 0.835 m, 1.72 m); Drillis and Contini's
     proportion (thigh + shank = 0.491 of stature) gives 1.71 m, an independent check the tests
     make (to 3 %). The brief's 0.94 m hip height is not in the data: 0.838 m of leg plus an
-    ankle height of 0.039 H is 0.905 m, which matches the highest hip joint during the walk. With ``mass`` (kg) the
-    anny weight parameter is then bisected until volume × density matches. Intermediate bodies
+    ankle height of 0.039 H is 0.905 m, which matches the highest hip joint during the walk. With
+    ``mass`` (kg) the anny weight parameter is then bisected until volume × density matches; a
+    mass beyond anny's weight range at that height is reached with the muscle parameter at the
+    weight bound, and a mass beyond both raises :class:`BodyModelError`. Intermediate bodies
     are not cached (only the final one is, by the caller).
 
     Returns
@@ -198,9 +200,19 @@ def fit_anny_phenotype(skeleton: Skeleton | None = None, height: float | None = 
     if mass is not None:
         import trimesh
 
-        def body_mass(w: float) -> float:
-            m = mesh_of(weight=w)
+        def body_mass(**changes: float) -> float:
+            m = mesh_of(**changes)
             return density * trimesh.triangles.mass_properties(m.vertices[m.faces]).volume
 
-        phenotype["weight"] = _bisect(mass, body_mass)
+        # Weight first; a heavier subject than anny's heaviest build of that height also gets
+        # more muscle (e.g. 85 kg at 1.85 m needs both), a lighter one than its lightest less.
+        heaviest, lightest = body_mass(weight=1.0), body_mass(weight=0.0)
+        if mass > heaviest:
+            phenotype["weight"] = 1.0
+            phenotype["muscle"] = _bisect(mass, lambda u: body_mass(muscle=u), low=DEFAULT_PHENOTYPE["muscle"])
+        elif mass < lightest:
+            phenotype["weight"] = 0.0
+            phenotype["muscle"] = _bisect(mass, lambda u: body_mass(muscle=u), high=DEFAULT_PHENOTYPE["muscle"])
+        else:
+            phenotype["weight"] = _bisect(mass, lambda w: body_mass(weight=w))
     return phenotype

@@ -1,8 +1,9 @@
 """Ground contacts: ground height, contact detection, friction pyramids, contact Jacobian.
 
-World frame is Z up (see ``docs/conventions.md``); the ground is the plane ``z = h`` with
-outward normal ``n = +Z``, where ``h`` is estimated per clip because corpora are not all
-calibrated to ``z = 0``.
+World frame is Z up (see ``docs/conventions.md``); the ground is a plane estimated per clip
+(:func:`estimate_ground`), because corpora are not all calibrated to ``z = 0`` and not all
+capture floors are level. Its tilt is at most a few degrees, so heights are measured along Z
+and the friction pyramids keep the normal ``n = +Z`` (the error in the cone is below 1 %).
 
 Friction model (issue 4): each contact ``c`` has a pyramid basis
 ``B_c = [n, d_1, ..., d_k]`` (3, 1 + k) and coefficients ``lambda_c >= 0`` with
@@ -26,14 +27,15 @@ __all__ = [
     "DEFAULT_HEIGHT_TOL",
     "DEFAULT_SPEED_TOL",
     "PyramidBasis",
-    "estimate_ground_height",
+    "GroundPlane",
+    "estimate_ground",
     "detect_contacts",
     "pyramid_basis",
     "contact_jacobian",
 ]
 
 #: Percentile of the per-frame lowest candidate point used as the ground height (see
-#: :func:`estimate_ground_height`).
+#: :func:`estimate_ground`).
 DEFAULT_GROUND_PERCENTILE: float = 5.0
 #: Height above the estimated ground (m) below which a point may be in contact.
 DEFAULT_HEIGHT_TOL: float = 0.04
@@ -41,71 +43,131 @@ DEFAULT_HEIGHT_TOL: float = 0.04
 DEFAULT_SPEED_TOL: float = 0.5
 
 
-def estimate_ground_height(
-    point_heights: NDArray[np.float64],
-    percentile: float = DEFAULT_GROUND_PERCENTILE,
-) -> float:
-    """Estimate one clip's ground height from the heights of its candidate contact points.
+class GroundPlane(NamedTuple):
+    """The ground of one clip: ``z = height + slope · (xy - origin)``, world frame, m.
 
-    The estimate is the ``percentile``-th percentile over frames of the lowest candidate
-    point in each frame. Why: in locomotion and most everyday motion some foot point rests
-    on the ground in the large majority of frames (walking always has a stance foot), so
-    the per-frame minimum sits at ground level plus noise most of the time and only rises
-    during flight phases (jumps, runs). A low percentile rather than the minimum rejects
-    the few frames in which marker glitches or mesh interpenetration push a point far below
-    the floor, while staying at ground level as long as at least ``percentile`` % of the
-    frames have a point on the ground (true for jumps and runs, whose flight phases are
-    well under half of the clip). The bias towards low values (about 1.6 noise standard
-    deviations at 5 %) is a few millimetres for optical mocap, well inside the contact
-    height tolerance.
+    Attributes
+    ----------
+    height : float, m, ground height at ``origin``
+    slope : (2,) float, dz/dx and dz/dy (dimensionless)
+    origin : (2,) float, m, the xy point the slope is taken about
+    """
+
+    height: float
+    slope: NDArray[np.float64]
+    origin: NDArray[np.float64]
+
+    @classmethod
+    def level(cls, height: float) -> "GroundPlane":
+        """A horizontal ground at ``height`` (m)."""
+        return cls(float(height), np.zeros(2), np.zeros(2))
+
+    def height_above(self, points: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Height (m) of world points (..., 3) above the plane, measured along Z."""
+        points = np.asarray(points, dtype=np.float64)
+        return points[..., 2] - self.height - (points[..., :2] - self.origin) @ self.slope
+
+
+def estimate_ground(
+    points_world: NDArray[np.float64],
+    point_velocity: NDArray[np.float64],
+    speed_tol: float = DEFAULT_SPEED_TOL,
+    percentile: float = DEFAULT_GROUND_PERCENTILE,
+) -> GroundPlane:
+    """Estimate one clip's ground plane from its candidate contact points.
+
+    Corpora are not all calibrated to z = 0, and not all floors are level in the capture
+    volume: in CMU 02_01 the planted foot climbs 4 cm over 3 m of walking (a 1-2° tilt), more
+    than a contact height tolerance can absorb. So the ground is a plane fitted per clip:
+
+    1. per frame, the lowest candidate point, kept when it is (nearly) still (``speed_tol``):
+       these are planted points, so flight phases and swinging feet drop out;
+    2. a first level estimate: the ``percentile``-th percentile of their heights (a low
+       percentile rejects the few frames in which marker glitches or mesh interpenetration push
+       a point far below the floor, and its bias, about 1.6 noise standard deviations at 5 %,
+       is a few millimetres for optical mocap);
+    3. three rounds of a least-squares plane through the planted points within -5/+3 cm of the
+       current plane (rolling heels and toes sit a little above it), then the plane is lowered
+       to the same percentile of their residuals, as in step 2.
+    The slope is fitted only along plan directions in which the planted points extend over
+    0.5 m (a walk fixes it along the walk, not across it; a subject standing in place says
+    nothing about tilt); a fitted tilt above 5° is not a floor and falls back to level.
 
     Parameters
     ----------
-    point_heights : ndarray, shape (T, P)
-        World Z coordinate (m) of each of the P candidate contact points in each of the
-        T frames of one clip.
+    points_world : ndarray, shape (T, P, 3)
+        World positions (m) of the P candidate contact points in each of T frames.
+    point_velocity : ndarray, shape (T, P, 3)
+        Their velocities (m/s).
+    speed_tol : float, default 0.5
+        Speed (m/s) below which a lowest point counts as planted.
     percentile : float, default 5.0
-        Percentile in [0, 100] of the per-frame minimum height.
+        Percentile in [0, 100] used for the plane's offset.
 
     Returns
     -------
-    float
-        Ground height (m) in world Z.
+    GroundPlane
 
     Raises
     ------
     ValueError
-        If the array is not 2-D with at least one frame and one point, contains a
-        non-finite value, or ``percentile`` is outside [0, 100].
+        If the arrays are not (T, P, 3) with T, P >= 1, contain a non-finite value, or
+        ``percentile`` is outside [0, 100].
     """
-    heights = np.asarray(point_heights, dtype=np.float64)
-    if heights.ndim != 2 or heights.shape[0] < 1 or heights.shape[1] < 1:
-        raise ValueError(
-            f"point_heights must have shape (T, P) with T, P >= 1, got {heights.shape}"
-        )
-    if not np.all(np.isfinite(heights)):
-        bad_frames = np.flatnonzero(~np.all(np.isfinite(heights), axis=1))
-        raise ValueError(
-            f"point_heights has non-finite values in {bad_frames.size} frame(s), "
-            f"first at frame {bad_frames[0]}"
-        )
+    points = np.asarray(points_world, dtype=np.float64)
+    velocity = np.asarray(point_velocity, dtype=np.float64)
+    if points.ndim != 3 or points.shape[0] < 1 or points.shape[1] < 1 or points.shape[2] != 3:
+        raise ValueError(f"points_world must have shape (T, P, 3) with T, P >= 1, got {points.shape}")
+    if velocity.shape != points.shape:
+        raise ValueError(f"point_velocity shape {velocity.shape} != points_world shape {points.shape}")
+    for name, array in (("points_world", points), ("point_velocity", velocity)):
+        if not np.all(np.isfinite(array)):
+            bad = np.flatnonzero(~np.all(np.isfinite(array), axis=(1, 2)))
+            raise ValueError(f"{name} has non-finite values in {bad.size} frame(s), first at frame {bad[0]}")
     if not 0.0 <= percentile <= 100.0:
         raise ValueError(f"percentile must lie in [0, 100], got {percentile}")
-    lowest_per_frame = heights.min(axis=1)
-    return float(np.percentile(lowest_per_frame, percentile))
+    frames = np.arange(points.shape[0])
+    lowest = np.argmin(points[..., 2], axis=1)
+    sample = points[frames, lowest]
+    planted = np.einsum("ti,ti->t", velocity[frames, lowest], velocity[frames, lowest]) <= speed_tol**2
+    if planted.sum() >= 10:
+        sample = sample[planted]
+    ground = GroundPlane.level(np.percentile(sample[:, 2], percentile))
+    if len(sample) < 3:
+        return ground
+    origin = sample[:, :2].mean(axis=0)
+    # Plan directions along which the planted points extend over 0.5 m (4 standard deviations):
+    # only there is a slope observable (a walk fixes it along the walk, not across it).
+    _, sigma, axes = np.linalg.svd(sample[:, :2] - origin, full_matrices=False)
+    axes = axes[4.0 * sigma / np.sqrt(len(sample)) >= 0.5]
+    if len(axes) == 0:
+        return ground
+    for _ in range(3):
+        residual = ground.height_above(sample)
+        inliers = (residual > -0.05) & (residual < 0.03)
+        if inliers.sum() < 3:
+            break
+        design = np.column_stack([(sample[inliers, :2] - origin) @ axes.T, np.ones(inliers.sum())])
+        coef, *_ = np.linalg.lstsq(design, sample[inliers, 2], rcond=None)
+        ground = GroundPlane(float(coef[-1]), axes.T @ coef[:-1], origin)
+        ground = ground._replace(height=ground.height + float(np.percentile(ground.height_above(sample[inliers]),
+                                                                              percentile)))
+    if np.hypot(*ground.slope) > np.tan(np.deg2rad(5.0)):
+        return GroundPlane.level(np.percentile(sample[:, 2], percentile))
+    return ground
 
 
 def detect_contacts(
     points_world: NDArray[np.float64],
     point_velocity: NDArray[np.float64],
-    ground_height: float,
+    ground: GroundPlane | float,
     height_tol: float = DEFAULT_HEIGHT_TOL,
     speed_tol: float = DEFAULT_SPEED_TOL,
 ) -> NDArray[np.bool_]:
     """Flag candidate points that touch the ground: low and (nearly) still.
 
-    A point is in contact when ``z - ground_height <= height_tol`` (points below the
-    ground count as in contact) and its 3-D speed is ``<= speed_tol``.
+    A point is in contact when its height above the ground plane is ``<= height_tol``
+    (points below the ground count as in contact) and its 3-D speed is ``<= speed_tol``.
 
     Default thresholds and why:
 
@@ -117,7 +179,7 @@ def detect_contacts(
       with margin even on low-pass filtered data.
     * ``height_tol = 0.04 m``: a few cm, as is usual for mocap contact labelling; it has to
       absorb the offset between the body mesh sole and the captured skeleton (~1-2 cm),
-      marker noise and the bias of :func:`estimate_ground_height`. Height alone cannot
+      marker noise and the bias of :func:`estimate_ground`. Height alone cannot
       reject swing (minimum toe clearance in gait is ~1-2 cm), the speed test does that;
       the height test rejects still but lifted feet and hands.
 
@@ -127,8 +189,8 @@ def detect_contacts(
         World positions (m) of P candidate points in T frames.
     point_velocity : ndarray, shape (T, P, 3)
         World linear velocities (m/s) of the same points.
-    ground_height : float
-        Ground plane height (m), e.g. from :func:`estimate_ground_height`.
+    ground : GroundPlane or float
+        The clip's ground (:func:`estimate_ground`); a float is a level ground at that height (m).
     height_tol : float, default 0.04
         Maximum height (m) above the ground for contact; must be >= 0.
     speed_tol : float, default 0.5
@@ -158,13 +220,15 @@ def detect_contacts(
             raise ValueError(
                 f"{name} has non-finite values in {bad.size} frame(s), first at frame {bad[0]}"
             )
-    if not np.isfinite(ground_height):
-        raise ValueError(f"ground_height must be finite, got {ground_height}")
+    if not isinstance(ground, GroundPlane):
+        ground = GroundPlane.level(ground)
+    if not np.isfinite(ground.height):
+        raise ValueError(f"ground height must be finite, got {ground.height}")
     if not (height_tol >= 0.0 and speed_tol >= 0.0):
         raise ValueError(
             f"height_tol and speed_tol must be >= 0, got {height_tol}, {speed_tol}"
         )
-    near_ground = points[..., 2] - ground_height <= height_tol
+    near_ground = ground.height_above(points) <= height_tol
     # Compare squared speeds: same decision, no square root over every point.
     slow = np.einsum("tpi,tpi->tp", velocity, velocity) <= speed_tol * speed_tol
     return near_ground & slow

@@ -255,8 +255,10 @@ def _compose_rotations(skeleton: Skeleton, design: _Design) -> np.ndarray:
     ``@toe`` (toe extension, toes up), ``@shoulder_down`` (arm lowered from the T pose towards
     the side), ``@shoulder`` (forward swing of the lowered arm), ``@elbow`` (flexion).
 
-    Secondary motions, derived from those so every joint the limits model moves: the middle
-    spine (``Spine``) takes 30 % of the lumbar and thoracic swing plus a thoracic counter-
+    Secondary motions, derived from those so every joint the limits model moves: the lumbar
+    joint undoes 15 % of the pelvis tilt and the upper thoracic joint gives it back (so the
+    chest's orientation, which the crouch's hand placement relies on, is unchanged), the lumbar joint bends sideways by 6 % of the hip-flexion difference, the
+    middle spine (``Spine``) takes 30 % of the lumbar and thoracic swing plus a thoracic counter-
     rotation about the vertical of 12 % of the hip-flexion difference (the trunk's gait
     twist), the lower neck (``Neck``) undoes that twist so the head keeps facing forward, and
     each wrist (``@Hand``) flexes by 30 % of its elbow flexion plus 10 % of its shoulder swing.
@@ -268,10 +270,12 @@ def _compose_rotations(skeleton: Skeleton, design: _Design) -> np.ndarray:
         quats[:, names.index(joint)] = rotation.as_quat()
 
     put("Hips", _swing(design.get("pelvis")))
-    put("LowerBack", _swing(design.get("lumbar")))
-    twist = 0.12 * (design.get("Lhip") - design.get("Rhip"))
+    stride = design.get("Lhip") - design.get("Rhip")
+    bend = Rotation.from_rotvec(_rotvec(FORWARD, 0.06 * stride))
+    put("LowerBack", _swing(design.get("lumbar") - 0.15 * design.get("pelvis")) * bend)
+    twist = 0.12 * stride
     put("Spine", _swing(0.3 * (design.get("lumbar") + design.get("thorax"))) * Rotation.from_rotvec(_rotvec(UP, twist)))
-    put("Spine1", _swing(design.get("thorax")))
+    put("Spine1", _swing(design.get("thorax") + 0.15 * design.get("pelvis")))
     put("Neck", Rotation.from_rotvec(_rotvec(UP, -twist)))
     put("Neck1", _swing(design.get("neck")))
     for s, long in (("L", "Left"), ("R", "Right")):

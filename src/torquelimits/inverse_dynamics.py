@@ -4,7 +4,7 @@ This module only ties the pieces together, in the order of the paper's Section 4
 
 1. :func:`~torquelimits.kinematics.joint_kinematics`: zero-phase low-pass, SO(3) differences;
 2. contact candidates of the body model moved by forward kinematics, the clip's ground
-   height (:func:`~torquelimits.contacts.estimate_ground_height`) and the contact flags
+   plane (:func:`~torquelimits.contacts.estimate_ground`) and the contact flags
    (:func:`~torquelimits.contacts.detect_contacts`);
 3. :func:`~torquelimits.rnea.rnea` without contacts: the root wrench ``M[0:6,:] q̈ + C[0:6]``
    that the ground must supply;
@@ -28,8 +28,8 @@ import pyarrow.parquet as pq
 
 from torquelimits.body import BodyModel
 from torquelimits.contact_qp import DEFAULT_FORCE_TOL, DEFAULT_INFEASIBLE_RTOL, solve_contact_forces
-from torquelimits.contacts import (DEFAULT_GROUND_PERCENTILE, DEFAULT_HEIGHT_TOL, DEFAULT_SPEED_TOL, detect_contacts,
-                                   estimate_ground_height)
+from torquelimits.contacts import (DEFAULT_GROUND_PERCENTILE, DEFAULT_HEIGHT_TOL, DEFAULT_SPEED_TOL, GroundPlane,
+                                   detect_contacts, estimate_ground)
 from torquelimits.kinematics import DEFAULT_CUTOFF_HZ, DEFAULT_FILTER_ORDER, Kinematics, joint_kinematics, quaternion_log
 from torquelimits.motion import Motion, MotionError, forward_kinematics
 from torquelimits.rnea import external_generalized_forces, rnea
@@ -83,7 +83,7 @@ class ClipDynamics:
     contact_points : (T, C, 3) m, world positions of the candidate points
     contact_segments : (C,) int, segment index of each candidate point
     active : (T, C) bool, contact flags
-    ground_height : float, m
+    ground : GroundPlane, the clip's ground (m)
     forces : (T, C, 3) N, ground reaction force at each point (world axes)
     status : (T,) str, QP status per frame
     root_residual : (T, 6) N and N·m, root wrench left unexplained (force, moment)
@@ -94,7 +94,7 @@ class ClipDynamics:
     contact_points: np.ndarray
     contact_segments: np.ndarray
     active: np.ndarray
-    ground_height: float
+    ground: GroundPlane
     forces: np.ndarray
     status: np.ndarray
     root_residual: np.ndarray
@@ -159,7 +159,7 @@ def clip_dynamics(motion: Motion, body: BodyModel, settings: DynamicsSettings,
         positions, orientations = forward_kinematics(skeleton, kin.root_position, kin.rotations)
         points = positions[:, segments] + np.einsum("tcab,cb->tca", orientations[:, segments], local_points)
         velocity = np.gradient(points, 1.0 / motion.frame_rate, axis=0)
-        ground = estimate_ground_height(points[..., 2], settings.ground_percentile)
+        ground = estimate_ground(points, velocity, settings.speed_tol, settings.ground_percentile)
         active = detect_contacts(points, velocity, ground, settings.height_tol, settings.speed_tol)
 
     with _timed(timings, "rnea"):
@@ -177,10 +177,18 @@ def clip_dynamics(motion: Motion, body: BodyModel, settings: DynamicsSettings,
         supplied = external_generalized_forces(skeleton.parents, skeleton.offsets, kin, forces, points, segments)
         torques = free.joint_torques - supplied.joint_torques
     residual = free.root_wrench - supplied.root_wrench
-    failed = solution.status == "failed"
+    status = solution.status.copy()
+    failed = status == "failed"
     torques[failed] = np.nan  # a failed frame never silently becomes a number
     residual[failed] = np.nan
-    return ClipDynamics(kin, points, segments, active, ground, solution.forces, solution.status, residual, torques)
+    # The QP calls a frame infeasible when its contacts leave more than infeasible_rtol of the
+    # root wrench unexplained. A frame without contact has no wrench to compare with; it is a
+    # real flight phase only if its root needs (almost) no force: beyond infeasible_rtol of
+    # body weight (e.g. a low-pass-smeared take-off) it is just as inconsistent.
+    weight = float(np.sum(body.mass)) * settings.gravity
+    lifted = (status == "no_contact") & (np.linalg.norm(free.root_wrench[:, :3], axis=1) > settings.infeasible_rtol * weight)
+    status[lifted] = "infeasible"
+    return ClipDynamics(kin, points, segments, active, ground, solution.forces, status, residual, torques)
 
 
 def samples_table(motion: Motion, result: ClipDynamics, corpus: str) -> pa.Table:
@@ -241,7 +249,8 @@ def clip_summary(motion: Motion, body: BodyModel, result: ClipDynamics, corpus: 
         "residual_force_p95_pct_bw": float(np.percentile(finite, 95) / weight * 100) if len(finite) else np.nan,
         "contact_fraction": float(np.mean(result.active.any(axis=1))),
         "mean_grf_z_pct_bw": float(np.mean(grf_z) / weight * 100),
-        "ground_height_m": result.ground_height,
+        "ground_height_m": result.ground.height,
+        "ground_tilt_deg": float(np.degrees(np.arctan(np.hypot(*result.ground.slope)))),
         **{f"frames_{s}": int(np.sum(status == s)) for s in ("ok", "no_contact", "infeasible", "failed")},
     }
 
