@@ -29,6 +29,7 @@ body:
   density: 985.0                        # kg/m^3 (paper)
   cache_dir: results/cache/anny_bodies  # one evaluated body mesh per phenotype
   anny_data_dir: null                   # Anny's own model-data cache; null: $ANNY_CACHE_DIR or ~/.cache/anny
+  voxel_size: 0.004                     # m: interior voxels that partition the mesh into segments
 
 # Kinematics and rigid-body dynamics.
 dynamics:

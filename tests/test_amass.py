@@ -1,5 +1,5 @@
 """AMASS reader on a small synthetic SMPL-layout body model, checked against SMPL's own
-forward kinematics written out independently (global 4×4 transforms in the template frame)."""
+forward kinematics written out independently (global transforms in the template frame)."""
 
 from __future__ import annotations
 
@@ -8,33 +8,13 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from torquelimits.amass import AMASSError, read_amass
-from torquelimits.motion import check_motion
+from torquelimits.motion import check_motion, rest_height
+
+from synthetic import synthetic_smpl
 
 
-def synthetic_model(path, n_joints=24, n_vertices=300, n_betas=10, seed=0):
-    """An SMPL-layout file: a standing Y-up stick figure with random vertices around joints."""
-    rng = np.random.default_rng(seed)
-    parents = np.array([-1, 0, 0, 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 9, 9, 12, 13, 14, 16, 17, 18, 19, 20, 21])[:n_joints]
-    joints = np.zeros((n_joints, 3))
-    joints[0] = [0, 0.9, 0]
-    for j in range(1, n_joints):
-        joints[j] = joints[parents[j]] + rng.normal(0, 0.05, 3) + [0, 0.12 if j in (3, 6, 9, 12, 15) else -0.2, 0]
-    joints[[3, 6, 9, 12, 15], 1] = [1.0, 1.15, 1.3, 1.45, 1.6]
-    owner = rng.integers(0, n_joints, n_vertices)
-    v = joints[owner] + rng.normal(0, 0.03, (n_vertices, 3))
-    regressor = np.zeros((n_joints, n_vertices))
-    for j in range(n_joints):
-        own = np.flatnonzero(owner == j)
-        regressor[j, own] = 1.0 / max(len(own), 1)
-    # Make the regressor exact for the template: add the residual to the first own vertex.
-    for j in range(n_joints):
-        own = np.flatnonzero(owner == j)
-        if len(own):
-            v[own] += joints[j] - v[own].mean(axis=0)
-    weights = np.eye(n_joints)[owner]
-    np.savez(path, v_template=v, shapedirs=rng.normal(0, 0.01, (n_vertices, 3, n_betas)), J_regressor=regressor,
-             kintree_table=np.stack([np.r_[4294967295, parents[1:]], np.arange(n_joints)]).astype(np.int64),
-             weights=weights, f=np.zeros((0, 3), np.int64))
+def synthetic_model(path):
+    np.savez(path, **synthetic_smpl())
     return path
 
 
@@ -79,8 +59,9 @@ def test_joint_positions_match_smpl_forward_kinematics(tmp_path, model, rate_key
     expected = smpl_joint_positions(model, poses, trans, betas[:10])
     np.testing.assert_allclose(motion.positions(), expected, atol=1e-10)
     assert motion.subject == "subj1" and motion.frame_rate == 120.0
-    # Rest pose stands upright (Z up) in our convention: head above the pelvis.
-    assert motion.skeleton.offsets[3, 2] > 0 and abs(motion.skeleton.offsets[3, 1]) < 0.2
+    # The Y-up template stands upright (Z up) in our convention: its 1.7 m (the box, with the
+    # leaf tips from the skin) is the standing height that check_motion bounds to 1.0-2.3 m.
+    assert 1.6 < rest_height(motion.skeleton) < 1.8
     check_motion(motion)
 
 

@@ -8,31 +8,9 @@ from torquelimits.body import (
     CMU_ANNY_SEGMENT_MAP, BodyMesh, BodyModelError, build_body_model, read_body_table,
     segment_faces, write_body_table)
 from torquelimits.motion import Skeleton
+from synthetic import grid_box
 
 RHO = 985.0
-
-
-def grid_box(extents, divisions):
-    """Closed box surface centred at the origin with ``divisions[k]`` equal steps along axis k."""
-    ext = np.asarray(extents, float)
-    ticks = [np.linspace(-e / 2, e / 2, n + 1) for e, n in zip(ext, divisions)]
-    vertices, faces, base = [], [], 0
-    for axis in range(3):
-        u, v = [k for k in range(3) if k != axis]
-        gu, gv = np.meshgrid(ticks[u], ticks[v], indexing="ij")
-        for side in (-1.0, 1.0):
-            p = np.zeros(gu.shape + (3,))
-            p[..., u], p[..., v], p[..., axis] = gu, gv, side * ext[axis] / 2
-            idx = np.arange(gu.size).reshape(gu.shape)
-            a, b, c, d = idx[:-1, :-1], idx[1:, :-1], idx[1:, 1:], idx[:-1, 1:]
-            tris = np.concatenate([np.stack([a, b, c], -1).reshape(-1, 3), np.stack([a, c, d], -1).reshape(-1, 3)])
-            pts = p.reshape(-1, 3)
-            if np.cross(pts[tris[0, 1]] - pts[tris[0, 0]], pts[tris[0, 2]] - pts[tris[0, 0]])[axis] * side < 0:
-                tris = tris[:, ::-1]
-            vertices.append(pts)
-            faces.append(tris + base)
-            base += len(pts)
-    return trimesh.Trimesh(np.concatenate(vertices), np.concatenate(faces), process=True)
 
 
 def bar_mesh():

@@ -8,6 +8,7 @@ import trimesh
 from torquelimits.mass_properties import (
     MeshError, interior_voxels, linear_transform, mesh_mass_properties, principal_moments,
     rotate_inertia, shift_inertia, voxel_mass_properties)
+from synthetic import grid_box
 
 RHO = 985.0
 
@@ -95,33 +96,6 @@ def test_stretch_matches_stretched_mesh():
     direct = mesh_mass_properties(box.vertices @ a.T, box.faces, RHO)
     np.testing.assert_allclose(moved.mass, direct.mass, rtol=1e-12)
     np.testing.assert_allclose(moved.inertia, direct.inertia, rtol=1e-9, atol=1e-14)
-
-
-def grid_box(extents, divisions):
-    """Closed box surface centred at the origin with ``divisions[k]`` equal steps along axis k."""
-    ext = np.asarray(extents, float)
-    ticks = [np.linspace(-e / 2, e / 2, n + 1) for e, n in zip(ext, divisions)]
-    vertices, faces = [], []
-    for axis in range(3):
-        u, v = [k for k in range(3) if k != axis]
-        gu, gv = np.meshgrid(ticks[u], ticks[v], indexing="ij")
-        for side in (-1.0, 1.0):
-            p = np.zeros(gu.shape + (3,))
-            p[..., u], p[..., v], p[..., axis] = gu, gv, side * ext[axis] / 2
-            base = sum(len(x) for x in vertices)
-            idx = base + np.arange(gu.size).reshape(gu.shape)
-            a, b, c, d = idx[:-1, :-1], idx[1:, :-1], idx[1:, 1:], idx[:-1, 1:]
-            tris = np.concatenate([np.stack([a, b, c], -1).reshape(-1, 3), np.stack([a, c, d], -1).reshape(-1, 3)])
-            pts = p.reshape(-1, 3)
-            t = tris[0] - base
-            normal = np.cross(pts[t[1]] - pts[t[0]], pts[t[2]] - pts[t[0]])
-            if normal[axis] * side < 0:
-                tris = tris[:, ::-1]
-            vertices.append(pts)
-            faces.append(tris)
-    mesh = trimesh.Trimesh(np.concatenate(vertices), np.concatenate(faces), process=True)
-    assert mesh.is_watertight and mesh.volume > 0
-    return mesh
 
 
 def test_interior_voxels_fill_a_grid_aligned_box_exactly():

@@ -12,28 +12,7 @@ import trimesh
 from torquelimits.body import build_body_model
 from torquelimits.smpl_body import (
     CMU_SMPL_SEGMENT_MAP, SMPL_JOINTS, SMPLModelError, load_smpl_model, smpl_body_mesh)
-
-
-def synthetic_model(n_shape=10):
-    """A closed 0.3 x 1.7 x 0.2 m box (Y up) with 24 joints along it and one-hot weights."""
-    box = trimesh.creation.box(extents=[0.3, 1.7, 0.2])
-    for _ in range(3):
-        box = box.subdivide()
-    v = np.array(box.vertices)
-    rng = np.random.default_rng(1)
-    joints = np.column_stack([rng.uniform(-0.1, 0.1, 24), np.linspace(0.8, -0.8, 24), np.zeros(24)])
-    joints[1], joints[2] = [0.1, 0.0, 0.0], [-0.1, 0.0, 0.0]  # left/right hip fix the facing
-    nearest = np.argmin(np.linalg.norm(v[:, None] - joints[None], axis=2), axis=1)
-    weights = np.eye(24)[nearest]
-    regressor = np.zeros((24, len(v)))
-    for j in range(24):
-        close = np.argsort(np.linalg.norm(v - joints[j], axis=1))[:4]
-        regressor[j, close] = 0.25
-    shapedirs = np.zeros((len(v), 3, n_shape))
-    shapedirs[:, 1, 0] = 0.05 * v[:, 1]  # beta 0 makes the body taller
-    kintree = np.vstack([np.r_[-1, np.arange(23)], np.arange(24)]).astype(np.int64)
-    return dict(v_template=v, shapedirs=shapedirs, J_regressor=regressor, weights=weights,
-                f=np.array(box.faces, dtype=np.uint32), kintree_table=kintree)
+from synthetic import synthetic_smpl as synthetic_model
 
 
 def write_chumpy_pickle(model, path):

@@ -8,6 +8,7 @@ import trimesh
 from torquelimits.body import BodyModelError
 from torquelimits.subject_bodies import (
     SubjectInfo, build_subject_models, parse_gender, read_subjects_table)
+from synthetic import synthetic_smpl
 
 RHO = 985.0
 CMU = dict(name="cmu", format="bvh", length_unit=0.056444, up_axis="y", frame_rate=None,
@@ -61,26 +62,6 @@ def test_unknown_bone_names_subject_and_file(tmp_path):
                    "Frame Time: 0.01\n" + "0 20 0 0 0 0 0 0 0\n" * 3)
     with pytest.raises(BodyModelError, match=r"subject s9 \(.*s9_01.bvh\).*'Pelvis' is not in the segment map"):
         build_subject_models(manifest_of([bvh], ["s9"]), dict(CMU, drop_first_frame=False), dict(density=RHO))
-
-
-def synthetic_smpl(n_shape=10):
-    """A closed 0.3 x 1.7 x 0.2 m box (Y up) with 24 SMPL joints along it and one-hot weights."""
-    box = trimesh.creation.box(extents=[0.3, 1.7, 0.2])
-    for _ in range(3):
-        box = box.subdivide()
-    v = np.array(box.vertices)
-    rng = np.random.default_rng(1)
-    joints = np.column_stack([rng.uniform(-0.1, 0.1, 24), np.linspace(0.8, -0.8, 24), np.zeros(24)])
-    joints[1], joints[2] = [0.1, 0.0, 0.0], [-0.1, 0.0, 0.0]
-    nearest = np.argmin(np.linalg.norm(v[:, None] - joints[None], axis=2), axis=1)
-    regressor = np.zeros((24, len(v)))
-    for j in range(24):
-        regressor[j, np.argsort(np.linalg.norm(v - joints[j], axis=1))[:4]] = 0.25
-    shapedirs = np.zeros((len(v), 3, n_shape))
-    shapedirs[:, 1, 0] = 0.05 * v[:, 1]  # beta 0 makes the body taller
-    parents = np.r_[-1, 0, 0, 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 9, 9, 12, 13, 14, 16, 17, 18, 19, 20, 21]
-    return dict(v_template=v, shapedirs=shapedirs, J_regressor=regressor, weights=np.eye(24)[nearest],
-                f=np.array(box.faces, dtype=np.int64), kintree_table=np.vstack([parents, np.arange(24)]))
 
 
 def test_amass_subject_on_its_smpl_body(tmp_path):

@@ -173,8 +173,11 @@ def clip_dynamics(motion: Motion, body: BodyModel, settings: DynamicsSettings,
                                         infeasible_rtol=settings.infeasible_rtol)
     with _timed(timings, "rnea"):
         forces = np.where(np.isfinite(solution.forces), solution.forces, 0.0)
-        # RNEA is linear in external forces: Q = (M q̈ + C) − Jᵀ f without a second full pass.
-        supplied = external_generalized_forces(skeleton.parents, skeleton.offsets, kin, forces, points, segments)
+        # RNEA is linear in external forces: Q = (M q̈ + C) − Jᵀ f without a second full pass,
+        # over the points that touch the ground at some frame (hands rarely do).
+        used = active.any(axis=0)
+        supplied = external_generalized_forces(skeleton.parents, skeleton.offsets, kin, forces[:, used],
+                                               points[:, used], segments[used])
         torques = free.joint_torques - supplied.joint_torques
     residual = free.root_wrench - supplied.root_wrench
     status = solution.status.copy()

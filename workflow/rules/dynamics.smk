@@ -13,7 +13,9 @@ rule dynamics:
         contacts=config["contacts"],
         qp=config["qp"],
         strict=config["strict"],
-    threads: 2
+    # One thread per shard: two shard processes beat one process with a 2-thread QP map
+    # (benchmarks/bench_dynamics.py: about 1.9x against 1x on 2 cores).
+    threads: 1
     conda:
         "../../environment.yml"
     log:

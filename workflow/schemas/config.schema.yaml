@@ -45,6 +45,7 @@ properties:
       density: {type: number, exclusiveMinimum: 0, description: Tissue density (kg/m^3).}
       cache_dir: {type: string, description: Cache of evaluated body meshes.}
       anny_data_dir: {type: [string, "null"], description: Anny's model-data cache (null = its default).}
+      voxel_size: {type: number, exclusiveMinimum: 0, maximum: 0.05, description: Voxel edge (m) of the interior partition into segments.}
   dynamics:
     type: object
     additionalProperties: false
