@@ -41,3 +41,13 @@ def cmu_walk_body(cmu_walk):
     model, _ = build_subject_model("02", str(cmu_walk), corpus, {"density": 985.0},
                                    info=SubjectInfo(height=1.75, gender=0.0))
     return model
+
+
+@pytest.fixture(scope="session")
+def cmu_walk_dynamics(cmu_walk, cmu_walk_body):
+    """(motion, body, ClipDynamics) of the CMU walk 02_01 with the default settings."""
+    from torquelimits.bvh import read_bvh
+    from torquelimits.inverse_dynamics import DynamicsSettings, clip_dynamics
+
+    motion = read_bvh(cmu_walk, length_unit=0.0254 / 0.45)
+    return motion, cmu_walk_body, clip_dynamics(motion, cmu_walk_body, DynamicsSettings())

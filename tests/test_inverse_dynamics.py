@@ -126,12 +126,6 @@ def test_too_short_clip_and_nan_frames_are_rejected_not_nan_torques(tmp_path):
         process_shard(manifest, corpus, {"s": body}, DynamicsSettings(), str(out), strict=True)
 
 
-@pytest.fixture(scope="module")
-def cmu_walk_dynamics(cmu_walk, cmu_walk_body):
-    motion = read_bvh(cmu_walk, length_unit=0.0254 / 0.45)
-    return motion, cmu_walk_body, clip_dynamics(motion, cmu_walk_body, DynamicsSettings())
-
-
 def test_cmu_walk_mean_vertical_ground_force_is_body_weight(cmu_walk_dynamics):
     motion, body, result = cmu_walk_dynamics
     assert np.mean(result.status == "ok") > 0.8

@@ -1,0 +1,47 @@
+"""Physics figures of the dynamics stage on the real CMU walk (prints, never asserts).
+
+Needs ``../shared/mocap/cmu/02_01.bvh`` and ``../shared/reference/anderson2007_table3.csv``
+(test material beside the repository). Prints the knee flexion range, peak joint torques in
+N·m/kg, the largest share of Anderson et al. 2007's maximal voluntary knee extension torque that
+the walk demands, the mean vertical ground force over body weight and the root residual.
+
+Run:  python benchmarks/cmu_walk_figures.py
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+REPO = Path(__file__).resolve().parents[1]
+SHARED = REPO.parent / "shared"
+sys.path.insert(0, str(REPO / "tests"))
+from test_published_strength import anderson_active_torque
+from torquelimits.bvh import read_bvh
+from torquelimits.inverse_dynamics import DynamicsSettings, clip_dynamics, samples_table
+from torquelimits.joint_coordinates import hinge_coordinates, orient_flexion_axis, principal_rotation_axis
+from torquelimits.subject_bodies import SubjectInfo, build_subject_model
+p = str(SHARED / 'mocap/cmu/02_01.bvh')
+body, _ = build_subject_model("02", p, {"name": "cmu", "format": "bvh", "length_unit": 0.0254/0.45, "up_axis": "y"}, {"density": 985.0}, info=SubjectInfo(height=1.75, gender=0.0))
+m = read_bvh(p, length_unit=0.0254/0.45)
+r = clip_dynamics(m, body, DynamicsSettings())
+s = samples_table(m, r, "cmu").to_pandas()
+row = pd.read_csv(SHARED / 'reference/anderson2007_table3.csv').query("joint=='knee' and direction=='extension' and sex=='male' and age_group=='18-25'").iloc[0]
+for j in ['LeftLeg', 'RightLeg']:
+    k = s[(s.joint == j) & (s.qp_status == 'ok')]
+    rv = k[['rot_x','rot_y','rot_z']].to_numpy()
+    ax = orient_flexion_axis(rv, principal_rotation_axis(rv))
+    a, v, t = hinge_coordinates(rv, k[['omega_x','omega_y','omega_z']].to_numpy(), k[['tau_x','tau_y','tau_z']].to_numpy(), ax)
+    sel = (t < 0) & (-v > -1.3) & (-v < 2.6) & (a > 0) & (a < 1.75)
+    cap = anderson_active_torque(row, a[sel], -v[sel], body.total_mass, body.height)
+    print(j, 'flexion range deg', np.degrees([a.min(), a.max()]).round(1), 'peak ext torque N·m/kg', round((-t).max()/body.total_mass, 2), 'peak flex', round(t.max()/body.total_mass,2), 'max demand/MVT', round(float(np.max(-t[sel]/cap)), 2))
+for j in ['LeftUpLeg','LeftLeg','LeftFoot','RightUpLeg','RightLeg','RightFoot']:
+    k = s[(s.joint == j) & (s.qp_status == 'ok')]
+    tau = np.abs(k[['tau_x','tau_y','tau_z']].to_numpy()).max(1)
+    print(j, 'p99 |tau| N·m/kg', round(np.percentile(tau, 99)/body.total_mass, 2))
+print('status', dict(zip(*np.unique(r.status, return_counts=True))), 'mass', round(body.total_mass,2))
+v = np.nansum(np.where(r.active, r.forces[...,2], 0), axis=1)
+print('mean GRF/BW', round(v.mean()/(body.total_mass*9.81), 4), 'residual median %BW', round(np.nanmedian(np.linalg.norm(r.root_residual[:,:3],axis=1))/(body.total_mass*9.81)*100, 2))
