@@ -9,12 +9,21 @@ For 1-8 active contacts on synthetic foot-like problems it prints, per solver se
 and the naive way (one Python-level CasADi call per frame, OSQP at its defaults) on a slice,
 with the ratio to the mapped default solver. The machine is shared: quote ratios.
 
+Setting ``daqp`` is the default path (the exact 3 n-variable reduction for 4-sided pyramids);
+``daqp-general`` solves the same frames in the general 5 n-variable formulation. Their timings
+are interleaved (``--repeats`` rounds, best of each printed) so that load from other processes
+hits both alike, and the ratio general / reduced is printed. ``--baseline FILE`` also times
+another version of ``contact_qp.py`` (e.g. the committed one, extracted with ``git show``) in
+the same interleaved rounds, for before/after figures of the whole solve.
+
 Run:  /work/venv/bin/python benchmarks/bench_contact_qp.py [--frames 8192] [--slow-frames 512]
+      [--solvers daqp] [--contacts 1 2 4 8] [--baseline /tmp/contact_qp_before.py]
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import os
 import sys
 import time
@@ -26,14 +35,17 @@ sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "src"))
 
 from torquelimits.contact_qp import (  # noqa: E402
     DEFAULT_EPS,
+    DEFAULT_FORCE_TOL,
+    DEFAULT_INFEASIBLE_RTOL,
+    _solve_contact_forces,
     _solve_group,
     mapped_qp_function,
-    solve_contact_forces,
 )
 from torquelimits.contacts import contact_jacobian, pyramid_basis  # noqa: E402
 
 SETTINGS = {
     "daqp": ("daqp", None),
+    "daqp-general": ("daqp", None),
     "osqp-default": ("osqp", {"osqp": {}}),
     "osqp-1e-6-polish": ("osqp", {"osqp": {"eps_abs": 1e-6, "eps_rel": 1e-6, "polish": True}}),
     "osqp-tight(module default)": ("osqp", None),
@@ -73,6 +85,65 @@ def reference(jacobian: np.ndarray, wrench: np.ndarray, n_contacts: int) -> tupl
     return objective, lam
 
 
+def _timed(call) -> float:
+    start = time.perf_counter()
+    call()
+    return time.perf_counter() - start
+
+
+def _load_module(path: str):
+    spec = importlib.util.spec_from_file_location("contact_qp_baseline", path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # dataclasses look their module up while it executes
+    spec.loader.exec_module(module)
+    return module
+
+
+def compare_formulations(args, basis, baseline) -> None:
+    """Interleaved timings of daqp: reduced (default) vs general vs an optional baseline."""
+    print(f"\ndaqp, best of {args.repeats} interleaved rounds, {args.frames} frames each; µs/frame")
+    columns = ["QP reduced", "QP general", "solve reduced", "solve general"]
+    if baseline is not None:
+        columns += ["QP baseline", "solve baseline"]
+    print(f"{'n':>2} " + " ".join(f"{c:>14}" for c in columns)
+          + f" {'QP gen/red':>10} {'solve gen/red':>13}"
+          + (f" {'solve base/red':>14}" if baseline is not None else ""))
+    for n_contacts in args.contacts:
+        wrench, points, root, active = make_problems(n_contacts, args.frames, n_contacts)
+        jacobian = contact_jacobian(points, root, basis)
+        common = (1.0, 4, DEFAULT_EPS, "daqp", None, args.batch, args.threads,
+                  DEFAULT_FORCE_TOL, DEFAULT_INFEASIBLE_RTOL)
+        calls = {
+            "QP reduced": lambda: _solve_group(jacobian, wrench, n_contacts, basis, DEFAULT_EPS,
+                                               "daqp", None, args.batch, args.threads, "reduced"),
+            "QP general": lambda: _solve_group(jacobian, wrench, n_contacts, basis, DEFAULT_EPS,
+                                               "daqp", None, args.batch, args.threads, "general"),
+            "solve reduced": lambda: _solve_contact_forces(wrench, points, root, active, *common,
+                                                           formulation="reduced"),
+            "solve general": lambda: _solve_contact_forces(wrench, points, root, active, *common,
+                                                           formulation="general"),
+        }
+        if baseline is not None:
+            old_basis = baseline.pyramid_basis(1.0, 4)
+            calls["QP baseline"] = lambda: baseline._solve_group(
+                jacobian, wrench, n_contacts, old_basis, DEFAULT_EPS, "daqp", None, args.batch,
+                args.threads)
+            calls["solve baseline"] = lambda: baseline.solve_contact_forces(
+                wrench, points, root, active, batch=args.batch, threads=args.threads)
+        for call in calls.values():  # build and cache every Function outside the timing
+            call()
+        best = {name: np.inf for name in calls}
+        for _ in range(args.repeats):
+            for name, call in calls.items():
+                best[name] = min(best[name], _timed(call) / args.frames)
+        line = f"{n_contacts:>2} " + " ".join(f"{best[c] * 1e6:>14.1f}" for c in columns)
+        line += (f" {best['QP general'] / best['QP reduced']:>9.2f}x"
+                 f" {best['solve general'] / best['solve reduced']:>12.2f}x")
+        if baseline is not None:
+            line += f" {best['solve baseline'] / best['solve reduced']:>13.2f}x"
+        print(line, flush=True)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=8192, help="frames per contact count")
@@ -81,39 +152,54 @@ def main() -> None:
     parser.add_argument("--accuracy-frames", type=int, default=300)
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--batch", type=int, default=1024)
+    parser.add_argument("--contacts", type=int, nargs="+", default=list(range(1, 9)))
+    parser.add_argument("--solvers", nargs="+", default=list(SETTINGS),
+                        choices=list(SETTINGS), help="settings of the accuracy table")
+    parser.add_argument("--repeats", type=int, default=3,
+                        help="interleaved rounds of the formulation comparison")
+    parser.add_argument("--baseline", default=None,
+                        help="another contact_qp.py to time in the same interleaved rounds")
     args = parser.parse_args()
     basis = pyramid_basis(1.0, 4)
+    baseline = _load_module(args.baseline) if args.baseline else None
     print(f"threads={args.threads} batch={args.batch} eps={DEFAULT_EPS}; µs per frame")
     header = (f"{'n':>2} {'setting':<28} {'QP mapped':>10} {'whole solve':>12} "
               f"{'max rel obj':>12} {'max |df| N':>11} {'certified':>9}")
     print(header)
-    for n_contacts in range(1, 9):
+    for n_contacts in args.contacts:
         wrench, points, root, active = make_problems(n_contacts, args.frames, n_contacts)
         jacobian = contact_jacobian(points, root, basis)
         ref_objective, ref_lam = reference(
             jacobian[: args.accuracy_frames], wrench[: args.accuracy_frames], n_contacts
         )
-        for name, (solver, options) in SETTINGS.items():
+        for name in args.solvers:
+            solver, options = SETTINGS[name]
+            formulation = "general" if name == "daqp-general" else "auto"
             slow = name.startswith("osqp-tight") or name.startswith("osqp-1e-6")
             frames = min(args.frames, args.slow_frames if slow else args.frames)
-            # Build (and cache) the mapped Function outside the timed region.
+            # Build (and cache) the mapped Functions outside the timed region.
+            _solve_group(jacobian[:1], wrench[:1], n_contacts, basis, DEFAULT_EPS, solver,
+                         options, args.batch, args.threads, formulation)
             mapped_qp_function(n_contacts, basis, DEFAULT_EPS, solver, options,
-                               min(args.batch, 1 << int(np.ceil(np.log2(frames)))), args.threads)
+                               min(args.batch, 1 << int(np.ceil(np.log2(frames)))), args.threads,
+                               formulation)
             start = time.perf_counter()
             _solve_group(jacobian[:frames], wrench[:frames], n_contacts, basis, DEFAULT_EPS,
-                         solver, options, args.batch, args.threads)
+                         solver, options, args.batch, args.threads, formulation)
             qp_time = (time.perf_counter() - start) / frames
             start = time.perf_counter()
-            solution = solve_contact_forces(
-                wrench[:frames], points[:frames], root[:frames], active[:frames],
-                solver=solver, solver_options=options, batch=args.batch, threads=args.threads,
+            solution = _solve_contact_forces(
+                wrench[:frames], points[:frames], root[:frames], active[:frames], 1.0, 4,
+                DEFAULT_EPS, solver, options, args.batch, args.threads, DEFAULT_FORCE_TOL,
+                DEFAULT_INFEASIBLE_RTOL, formulation=formulation,
             )
             whole_time = (time.perf_counter() - start) / frames
             m = min(frames, args.accuracy_frames)
             # Accuracy of the raw solver output where the module accepted it would hide
             # failures, so errors are taken over all frames, NaN (rejected) excluded.
             raw_lam, _, _ = _solve_group(jacobian[:m], wrench[:m], n_contacts, basis,
-                                         DEFAULT_EPS, solver, options, args.batch, args.threads)
+                                         DEFAULT_EPS, solver, options, args.batch, args.threads,
+                                         formulation)
             residual = wrench[:m] - np.einsum("tij,tj->ti", jacobian[:m], np.maximum(raw_lam, 0))
             raw_objective = (residual**2).sum(1) + DEFAULT_EPS * (np.maximum(raw_lam, 0)**2).sum(1)
             rel = np.abs(raw_objective - ref_objective[:m]) / ref_objective[:m]
@@ -124,6 +210,8 @@ def main() -> None:
             print(f"{n_contacts:>2} {name:<28} {qp_time * 1e6:>10.1f} {whole_time * 1e6:>12.1f} "
                   f"{rel.max():>12.2e} {force_error:>11.2e} {certified:>9.1%}", flush=True)
 
+    compare_formulations(args, basis, baseline)
+
     # Naive: one Python-level CasADi call per frame, OSQP at its defaults, 4 contacts.
     n_contacts = 4
     wrench, points, root, active = make_problems(99, args.slow_frames, n_contacts)
@@ -133,8 +221,8 @@ def main() -> None:
     for t in range(len(wrench)):
         single(jacobian[t], wrench[t])
     naive = (time.perf_counter() - start) / len(wrench)
-    mapped_qp_function(n_contacts, basis, DEFAULT_EPS, "daqp", None,
-                       min(args.batch, 1 << int(np.ceil(np.log2(len(wrench))))), args.threads)
+    _solve_group(jacobian, wrench, n_contacts, basis, DEFAULT_EPS, "daqp", None,
+                 args.batch, args.threads)  # build outside the timing
     start = time.perf_counter()
     _solve_group(jacobian, wrench, n_contacts, basis, DEFAULT_EPS, "daqp", None,
                  args.batch, args.threads)

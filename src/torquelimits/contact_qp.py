@@ -24,17 +24,53 @@ Decisions and why
   constraint sparsity are fixed per active-contact count n. That Function is evaluated with
   ``Function.map(batch, 'thread', threads)`` over blocks of frames: there is no Python-level
   call per frame, and frames without contact never reach the solver.
+* Four-sided pyramids (the default) are solved in ``3 n`` variables instead of ``5 n``.
+  With ``B = [n, t1, t2, -t1, -t2]`` the columns of ``G`` for ``-t1, -t2`` are the negated
+  ``t1, t2`` columns, so with ``x_c = (lam_n, d1, d2)``, ``d1 = lam_t1 - lam_-t1``,
+  ``d2 = lam_t2 - lam_-t2`` and ``G'`` the ``n, t1, t2`` columns of ``G``, ``G lam = G' x``.
+  The reduced problem is ``min ||W - G' x||^2 + eps ||x||^2`` s.t. ``lam_n >= 0`` and
+  ``mu lam_n - s1 d1 - s2 d2 >= 0`` for the four sign pairs ``s1, s2 = +-1`` (i.e.
+  ``|d1| + |d2| <= mu lam_n``), and ``lam = R(x) = (lam_n, max(d1, 0), max(d2, 0),
+  max(-d1, 0), max(-d2, 0))``. Proof that ``R(x*) = lam*``: (i) ``R`` maps feasible ``x``
+  to feasible ``lam`` with ``J(R(x)) = J'(x)`` (same ``G lam``; the tangential sum is
+  ``|d1| + |d2|``; one of each opposite pair is 0, so ``||lam||^2 = ||x||^2``); (ii) any
+  feasible ``lam`` maps to a feasible ``x`` (``|d1| + |d2| <= sum lam_t <= mu lam_n``) with
+  ``J'(x) <= J(lam)``, because ``(a - b)^2 <= a^2 + b^2`` for ``a, b >= 0``. Hence both
+  problems have the same optimal value, ``R(x*)`` attains it, and by strict convexity it is
+  the unique ``lam*``. The reduced QP has fewer variables and a less degenerate active set
+  (the opposite-pair bounds disappear): measured 1.7x faster at 4 contacts and 2.0-2.3x at
+  6-8 (``benchmarks/bench_contact_qp.py``, interleaved with the general formulation).
+  The certificate below is still evaluated for the original 5 n problem: the reduced
+  multipliers (face ``y_s >= 0``, bound ``z_n >= 0``) give original ones, friction
+  ``Y = sum_s y_s`` and bounds ``z_t1 = 2 sum_{s1=-1} y_s + 2 eps max(-d1, 0)``,
+  ``z_-t1 = 2 sum_{s1=+1} y_s + 2 eps max(d1, 0)`` (same for ``t2``),
+  which satisfy the original KKT conditions exactly when the reduced ones hold:
+  stationarity ``grad J = Y friction_row + z`` by substitution, dual feasibility by
+  construction, complementarity because a face with ``s1 = -1`` cannot be active while
+  ``d1 > 0`` (its value is ``>= 2 d1``), and likewise for the other signs. Other side
+  counts use the general problem.
 * Default solver ``daqp`` (dual active set, exact up to rounding). OSQP (ADMM) is selectable
   but at its default tolerances it stops early along the directions where ``eps ||lam||^2`` is
   the only curvature and returns wrong force splits while reporting success, so its default
   options here are tight (``eps_abs = eps_rel = 1e-10``, polishing on). Measured with
-  ``benchmarks/bench_contact_qp.py`` (casadi 3.8.2, 2 shared cores under load ~3, 4
-  contacts, against an exact NNLS reference): daqp 21-36 us/frame mapped, force error
-  <= 5e-9 N, 100 % certified; OSQP defaults 100-190 us/frame, force errors up to 80-115 N,
-  0 % certified; OSQP 1e-6 + polish ~300-480 us/frame, errors up to 11-15 N, ~6 %
-  certified; OSQP 1e-10 + polish (this module's OSQP default) ~1200-1900 us/frame, errors
-  <= 1.7e-3 N, 100 % certified. One Python-level call per frame (OSQP defaults) was
-  4.2-4.8x slower than mapped daqp.
+  ``benchmarks/bench_contact_qp.py`` (casadi 3.8.2, 2 shared cores, 4 contacts, against an
+  exact NNLS reference, default reduced formulation, zero-copy evaluation): daqp 7.3
+  us/frame mapped (13.4 for the whole solve), force error <= 3e-9 N, 100 % certified; OSQP
+  defaults 39 us/frame, force errors up to 150 N, 0.1 % certified; OSQP 1e-6 + polish 55
+  us/frame, errors up to 13 N, 26 % certified; OSQP 1e-10 + polish (this module's OSQP
+  default) 180 us/frame, errors <= 1.5e-3 N, 100 % certified. One Python-level call per
+  frame (OSQP defaults) was 13x slower than mapped daqp. At 8 contacts daqp takes 16-18
+  us/frame for the QP and 25-27 us/frame for the whole solve, against 65-70 and 70-87
+  us/frame for the committed 5 n version with DM conversion (same interleaved run).
+* The mapped Function is evaluated through ``Function.buffer()`` on NumPy memory, not by
+  calling it with arrays: CasADi's NumPy <-> DM conversion takes about 130 ns per input
+  and 80 ns per output element, which at 8 contacts (6 x 24 inputs per frame) cost more
+  than the QPs themselves. Outputs are bit-identical to a normal call.
+* qpOASES prints its copyright banner whenever an instance is created (at construction
+  and when a mapped Function allocates per-thread memory), before CasADi passes it
+  ``printLevel``; it prints through CasADi's Python stdout, which is redirected to nowhere
+  while qpOASES solvers are built and evaluated (other Python output in that window is
+  lost too; only the qpoases solver is affected).
 * Every frame is checked independently of what the solver reports (solver statuses are not
   available per frame from a mapped Function anyway): the returned coefficients are projected
   onto the pyramid (clip at 0, shrink the tangential part if it exceeds ``mu lam_n``; this
@@ -58,10 +94,12 @@ Decisions and why
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 import threading
 from dataclasses import dataclass
-from typing import Any, Mapping
+from typing import Any, Iterator, Mapping
 
 import casadi as ca
 import numpy as np
@@ -80,6 +118,7 @@ __all__ = [
     "solve_contact_forces",
     "certify_solution",
     "mapped_qp_function",
+    "FORMULATIONS",
 ]
 
 QP_STATUSES: tuple[str, ...] = ("ok", "no_contact", "failed", "infeasible")
@@ -147,6 +186,44 @@ class ContactSolution:
 
 _FUNCTION_CACHE: dict[tuple, ca.Function] = {}
 _CACHE_LOCK = threading.Lock()
+#: Formulations of :func:`mapped_qp_function` ('auto' resolves to one of them per basis).
+FORMULATIONS: tuple[str, ...] = ("general", "reduced")
+#: Sign pairs (s1, s2) of the reduced four-sided pyramid's faces
+#: ``mu lam_n - s1 d1 - s2 d2 >= 0``, in row order per contact.
+_FACE_SIGNS = np.array([[1.0, 1.0], [1.0, -1.0], [-1.0, 1.0], [-1.0, -1.0]])
+
+
+def _reduced_applies(basis: PyramidBasis) -> bool:
+    """True when the pyramid is ``[n, t1, t2, -t1, -t2]`` (the exact 3 n reduction holds)."""
+    directions = basis.directions
+    return directions.shape[1] == 5 and bool(
+        np.array_equal(directions[:, 3:5], -directions[:, 1:3])
+    )
+
+
+def _resolve_formulation(formulation: str, basis: PyramidBasis) -> str:
+    if formulation == "auto":
+        return "reduced" if _reduced_applies(basis) else "general"
+    if formulation not in FORMULATIONS:
+        raise ContactQPError(
+            f"formulation must be 'auto', 'general' or 'reduced', got {formulation!r}"
+        )
+    if formulation == "reduced" and not _reduced_applies(basis):
+        raise ContactQPError(
+            "the reduced formulation needs the 4-sided pyramid [n, t1, t2, -t1, -t2], "
+            f"got {basis.directions.shape[1] - 1} sides"
+        )
+    return formulation
+
+
+@contextlib.contextmanager
+def _quiet(solver: str) -> Iterator[None]:
+    """Discard CasADi's Python-side output while qpOASES may print its banner."""
+    if solver != "qpoases":
+        yield
+        return
+    with contextlib.redirect_stdout(io.StringIO()):
+        yield
 
 
 def _resolve_solver_options(solver: str, solver_options: Mapping[str, Any] | None) -> dict:
@@ -175,14 +252,19 @@ def mapped_qp_function(
     solver_options: Mapping[str, Any] | None,
     batch: int,
     threads: int,
+    formulation: str = "general",
 ) -> ca.Function:
     """CasADi Function solving ``batch`` contact QPs with ``n_contacts`` contacts at once.
 
-    Built once per argument set and cached. The underlying single-frame Function maps
-    ``(G (6, K n), W (6, 1)) -> (lam (K n, 1), lam_a (n, 1), lam_x (K n, 1))`` with
-    ``H = 2 (G^T G + eps I)`` and ``g = -2 G^T W`` formed inside it; the pyramid rows
-    ``A`` and the bounds are constants. ``lam_a``/``lam_x`` are CasADi's multipliers
-    (``H lam + g + A^T lam_a + lam_x = 0``, negative at active lower bounds).
+    Built once per argument set and cached. With ``formulation='general'`` the underlying
+    single-frame Function maps ``(G (6, K n), W (6, 1)) -> (lam (K n, 1), lam_a (n, 1),
+    lam_x (K n, 1))`` with ``H = 2 (G^T G + eps I)`` and ``g = -2 G^T W`` formed inside it;
+    the pyramid rows ``A`` and the bounds are constants. ``lam_a``/``lam_x`` are CasADi's
+    multipliers (``H lam + g + A^T lam_a + lam_x = 0``, negative at active lower bounds).
+    With ``formulation='reduced'`` (4-sided pyramids only, module docstring) it maps
+    ``(G' (6, 3 n), W) -> (x (3 n, 1), lam_a (4 n, 1), lam_x (3 n, 1))``, ``x_c = (lam_n,
+    d1, d2)``, ``G'`` the ``n, t1, t2`` columns of each contact's block of ``G``; the faces
+    of contact c are rows ``4 c .. 4 c + 3`` in the order of ``_FACE_SIGNS``.
 
     Parameters
     ----------
@@ -200,14 +282,18 @@ def mapped_qp_function(
         Frames per mapped call.
     threads : int
         Threads used by ``Function.map(batch, 'thread', threads)``.
+    formulation : {'general', 'reduced', 'auto'}, default 'general'
+        Problem the Function solves; 'auto' picks 'reduced' when the basis allows it.
 
     Returns
     -------
     casadi.Function
-        Inputs ``G`` (6, K n batch) horizontally stacked, ``W`` (6, batch); outputs
-        ``lam`` (K n, batch), ``lam_a`` (n, batch), ``lam_x`` (K n, batch).
+        Inputs ``G`` (6, V batch) horizontally stacked, ``W`` (6, batch); outputs
+        ``lam`` (V, batch), ``lam_a`` (R, batch), ``lam_x`` (V, batch); ``V = K n``,
+        ``R = n`` (general) or ``V = 3 n``, ``R = 4 n`` (reduced).
     """
     options = _resolve_solver_options(solver, solver_options)
+    formulation = _resolve_formulation(formulation, basis)
     n_coeffs = basis.directions.shape[1]
     key = (
         int(n_contacts),
@@ -218,28 +304,52 @@ def mapped_qp_function(
         json.dumps(options, sort_keys=True, default=str),
         int(batch),
         int(threads),
+        formulation,
     )
     with _CACHE_LOCK:
         cached = _FUNCTION_CACHE.get(key)
     if cached is not None:
         return cached
 
-    n_vars = n_coeffs * n_contacts
-    rows = np.repeat(np.arange(n_contacts), n_coeffs)
-    cols = np.arange(n_vars)
-    a_sparsity = ca.Sparsity.triplet(n_contacts, n_vars, rows.tolist(), cols.tolist())
+    if formulation == "reduced":
+        n_vars = 3 * n_contacts
+        n_rows = 4 * n_contacts
+        # Face 4 c + k of contact c: mu lam_n - s1 d1 - s2 d2 >= 0.
+        rows = np.repeat(np.arange(n_rows), 3)
+        cols = (3 * np.repeat(np.arange(n_contacts), 4)[:, None] + np.arange(3)).reshape(-1)
+        face_rows = np.column_stack([np.full(4, basis.mu), -_FACE_SIGNS])
+        values = np.tile(face_rows, (n_contacts, 1)).reshape(-1)
+        lower_x = np.tile([0.0, -np.inf, -np.inf], n_contacts)
+    else:
+        n_vars = n_coeffs * n_contacts
+        n_rows = n_contacts
+        rows = np.repeat(np.arange(n_contacts), n_coeffs)
+        cols = np.arange(n_vars)
+        values = np.tile(basis.friction_row, n_contacts)
+        lower_x = np.zeros(n_vars)
+    a_sparsity = ca.Sparsity.triplet(n_rows, n_vars, rows.tolist(), cols.tolist())
     h_sparsity = ca.Sparsity.dense(n_vars, n_vars)
     try:
-        qp = ca.conic(
-            f"contact_qp_{solver}_{n_contacts}", solver, {"h": h_sparsity, "a": a_sparsity}, options
-        )
+        with _quiet(solver):
+            qp = ca.conic(
+                f"contact_qp_{solver}_{formulation}_{n_contacts}",
+                solver,
+                {"h": h_sparsity, "a": a_sparsity},
+                options,
+            )
     except RuntimeError as error:
         raise ContactQPError(
             f"CasADi could not build the {solver!r} QP solver with options {options}: {error}"
         ) from error
-    friction_rows = ca.DM(a_sparsity, np.tile(basis.friction_row, n_contacts))
+    # Values placed by (row, col) in CasADi's storage order; structural zeros (mu = 0)
+    # are kept, so the matrix always matches the solver's sparsity.
+    dense_rows = np.zeros((n_rows, n_vars))
+    dense_rows[rows, cols] = values
+    storage_rows, storage_cols = a_sparsity.get_triplet()
+    constraint_rows = ca.DM(a_sparsity, dense_rows[storage_rows, storage_cols])
 
-    # Built in MX: measured faster here than an expanded SX Function for H and g.
+    # Built in MX: measured faster here than an expanded SX Function for H and g, and
+    # faster than passing H and g computed in NumPy (whose conversion costs more).
     jacobian = ca.MX.sym("G", 6, n_vars)
     wrench = ca.MX.sym("W", 6, 1)
     hessian = 2.0 * (ca.mtimes(jacobian.T, jacobian) + eps * ca.MX.eye(n_vars))
@@ -247,14 +357,14 @@ def mapped_qp_function(
     result = qp(
         h=hessian,
         g=gradient,
-        a=friction_rows,
+        a=constraint_rows,
         lba=0.0,
         uba=np.inf,
-        lbx=0.0,
+        lbx=lower_x,
         ubx=np.inf,
     )
     single = ca.Function(
-        f"contact_forces_{n_contacts}",
+        f"contact_forces_{formulation}_{n_contacts}",
         [jacobian, wrench],
         [result["x"], result["lam_a"], result["lam_x"]],
         ["G", "W"],
@@ -264,6 +374,53 @@ def mapped_qp_function(
     with _CACHE_LOCK:
         _FUNCTION_CACHE[key] = mapped
     return mapped
+
+
+def _expand_reduced(
+    x: NDArray[np.float64],
+    face_multipliers: NDArray[np.float64],
+    bound_multipliers: NDArray[np.float64],
+    eps: float,
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """Map a reduced solution and its multipliers to the 5 n problem (module docstring).
+
+    Parameters
+    ----------
+    x : ndarray, shape (T, 3 n)
+        ``(lam_n, d1, d2)`` per contact (N).
+    face_multipliers, bound_multipliers : ndarray, shapes (T, 4 n) and (T, 3 n)
+        CasADi's ``lam_a``, ``lam_x`` of the reduced QP (negative at active lower bounds).
+    eps : float
+        Regularisation weight.
+
+    Returns
+    -------
+    lam, lam_a, lam_x : ndarray, shapes (T, 5 n), (T, n), (T, 5 n)
+        Coefficients ``[n, t1, t2, -t1, -t2]`` and multipliers of the original problem in
+        CasADi's convention, as the general formulation returns them. Non-finite input
+        stays non-finite.
+    """
+    n_frames = x.shape[0]
+    reduced = x.reshape(n_frames, -1, 3)
+    n_contacts = reduced.shape[1]
+    normal, tangential = reduced[..., 0], reduced[..., 1:]  # (T, n), (T, n, 2)
+    faces = np.maximum(-face_multipliers.reshape(n_frames, n_contacts, 4), 0.0)
+    lam = np.empty((n_frames, n_contacts, 5))
+    lam[..., 0] = normal
+    lam[..., 1:3] = np.maximum(tangential, 0.0)
+    lam[..., 3:5] = np.maximum(-tangential, 0.0)
+    # Face multipliers summed over the faces whose sign s_j is -1 (resp. +1), per axis j.
+    on_negative = faces @ (_FACE_SIGNS < 0.0)  # (T, n, 2)
+    on_positive = faces @ (_FACE_SIGNS > 0.0)
+    bounds = np.empty((n_frames, n_contacts, 5))
+    bounds[..., 0] = np.maximum(-bound_multipliers.reshape(n_frames, n_contacts, 3)[..., 0], 0.0)
+    bounds[..., 1:3] = 2.0 * on_negative + 2.0 * eps * lam[..., 3:5]
+    bounds[..., 3:5] = 2.0 * on_positive + 2.0 * eps * lam[..., 1:3]
+    return (
+        lam.reshape(n_frames, 5 * n_contacts),
+        -faces.sum(axis=-1),
+        -bounds.reshape(n_frames, 5 * n_contacts),
+    )
 
 
 def _solve_group(
@@ -276,31 +433,69 @@ def _solve_group(
     solver_options: Mapping[str, Any] | None,
     batch: int,
     threads: int,
+    formulation: str = "auto",
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-    """Solve all frames sharing one active-contact count; returns lam, lam_a, lam_x."""
+    """Solve all frames sharing one active-contact count; returns lam, lam_a, lam_x.
+
+    ``jacobian`` is the full (T, 6, K n) contact Jacobian and the outputs are always those
+    of the original problem (shapes (T, K n), (T, n), (T, K n)), whichever formulation is
+    solved.
+    """
+    formulation = _resolve_formulation(formulation, basis)
     n_frames, _, n_vars = jacobian.shape
+    if formulation == "reduced":
+        solved_jacobian = jacobian.reshape(n_frames, 6, n_contacts, 5)[..., :3].reshape(
+            n_frames, 6, 3 * n_contacts
+        )
+        n_solved, n_rows = 3 * n_contacts, 4 * n_contacts
+    else:
+        solved_jacobian, n_solved, n_rows = jacobian, n_vars, n_contacts
     # Small groups use a smaller power-of-two map so that padding stays below 2x.
     group_batch = int(min(batch, 1 << max(0, int(np.ceil(np.log2(max(n_frames, 1)))))))
     function = mapped_qp_function(
-        n_contacts, basis, eps, solver, solver_options, group_batch, threads
+        n_contacts, basis, eps, solver, solver_options, group_batch, threads, formulation
     )
-    lam = np.empty((n_frames, n_vars))
-    lam_a = np.empty((n_frames, n_contacts))
-    lam_x = np.empty((n_frames, n_vars))
+    lam = np.empty((n_frames, n_solved))
+    lam_a = np.empty((n_frames, n_rows))
+    lam_x = np.empty((n_frames, n_solved))
+    # Zero-copy evaluation through CasADi's Function buffer: converting NumPy arrays to and
+    # from DM element by element cost more than the QPs themselves (measured ~130 ns per
+    # input and ~80 ns per output element, i.e. ~16 us/frame at 8 contacts). The buffer
+    # reads raw column-major memory: G (6, batch V) column-major is the C-order array
+    # (batch, V, 6), W (6, batch) is (batch, 6), and each output (R, batch) is (batch, R).
+    # Padding frames (G = 0, W = 0) have the trivial solution lam = 0.
+    block_g = np.zeros((group_batch, n_solved, 6))
+    block_w = np.zeros((group_batch, 6))
+    outputs = (
+        np.empty((group_batch, n_solved)),
+        np.empty((group_batch, n_rows)),
+        np.empty((group_batch, n_solved)),
+    )
+    buffer, evaluate = function.buffer()
+    buffer.set_arg(0, memoryview(block_g))
+    buffer.set_arg(1, memoryview(block_w))
+    for index, output in enumerate(outputs):
+        buffer.set_res(index, memoryview(output))
     for start in range(0, n_frames, group_batch):
         stop = min(start + group_batch, n_frames)
-        block_g = np.zeros((group_batch, 6, n_vars))
-        block_w = np.zeros((group_batch, 6))
-        # Padding frames (G = 0, W = 0) have the trivial solution lam = 0.
-        block_g[: stop - start] = jacobian[start:stop]
-        block_w[: stop - start] = wrench[start:stop]
-        out = function(
-            block_g.transpose(1, 0, 2).reshape(6, group_batch * n_vars), block_w.T
-        )
         size = stop - start
-        lam[start:stop] = np.asarray(out[0]).T[:size]
-        lam_a[start:stop] = np.asarray(out[1]).T[:size]
-        lam_x[start:stop] = np.asarray(out[2]).T[:size]
+        block_g[:size] = solved_jacobian[start:stop].transpose(0, 2, 1)
+        block_w[:size] = wrench[start:stop]
+        if size < group_batch:
+            block_g[size:] = 0.0
+            block_w[size:] = 0.0
+        with _quiet(solver):
+            evaluate()
+        if buffer.ret() != 0:
+            # CasADi reports a failed evaluation (where a DM call would raise): the block's
+            # outputs are not to be trusted, so its frames get NaN and fail certification.
+            for output in outputs:
+                output.fill(np.nan)
+        lam[start:stop] = outputs[0][:size]
+        lam_a[start:stop] = outputs[1][:size]
+        lam_x[start:stop] = outputs[2][:size]
+    if formulation == "reduced":
+        return _expand_reduced(lam, lam_a, lam_x, eps)
     return lam, lam_a, lam_x
 
 
@@ -389,13 +584,20 @@ def _certify(
     rescale = ((tangential_sum > allowed) | row_active) & (tangential_sum > 0.0)
     factor = np.where(rescale, allowed / np.where(rescale, tangential_sum, 1.0), 1.0)
     coeffs[..., 1:] *= factor[..., None]
+    # An active face with no tangential part left and lam_n within rounding of 0 is the
+    # apex; a degenerate active set there (e.g. the reduced formulation's four faces at
+    # x = 0) may carry the multiplier on the face instead of the lam_n bound, so lam_n goes
+    # to 0 too. (With mu = 0 every face is active, hence the test on lam_n itself.)
+    apex = row_active & (tangential_sum == 0.0) & (coeffs[..., 0] <= snap_tol[:, None])
+    coeffs[..., 0] = np.where(apex, 0.0, coeffs[..., 0])
     x = coeffs.reshape(n_frames, n_vars)
     friction_values = coeffs @ basis.friction_row  # (T, n), >= 0 up to rounding
 
-    g_x = np.einsum("tij,tj->ti", jacobian, x)  # G x, (T, 6)
+    # Batched matmul rather than einsum: same sums, measured several times faster here.
+    g_x = (jacobian @ x[..., None])[..., 0]  # G x, (T, 6)
     residual = wrench - g_x
     # Gradient of 1/2 x^T H x + g^T x, H = 2 (G^T G + eps I), g = -2 G^T W.
-    gradient = (-2.0 * np.einsum("tij,ti->tj", jacobian, residual) + 2.0 * eps * x).reshape(
+    gradient = (-2.0 * (residual[:, None, :] @ jacobian)[:, 0] + 2.0 * eps * x).reshape(
         n_frames, n_contacts, n_coeffs
     )
     row = basis.friction_row
@@ -414,7 +616,7 @@ def _certify(
     estimated_friction = np.maximum(np.where(denominator > 0.0, fitted, lowest), 0.0)
     estimated_bounds = np.maximum(gradient - row * estimated_friction[..., None], 0.0)
 
-    gram = np.einsum("tij,tkj->tik", jacobian, jacobian) + eps * np.eye(6)
+    gram = jacobian @ jacobian.transpose(0, 2, 1) + eps * np.eye(6)
     candidates = (
         (dual_bounds.reshape(coeffs.shape), dual_friction),
         (estimated_bounds, estimated_friction),
@@ -429,7 +631,7 @@ def _certify(
         np.abs(y_bounds * coeffs).sum(axis=(1, 2)) + np.abs(y_friction * friction_values).sum(axis=1)
         for y_bounds, y_friction in candidates
     ]
-    g_r = [np.einsum("tij,tj->ti", jacobian, r) for r in stationarity]
+    g_r = [(jacobian @ r[..., None])[..., 0] for r in stationarity]
     solved = np.linalg.solve(gram, np.stack([wrench, *g_r], axis=-1))  # (T, 6, 3)
     gaps = []
     for index, r in enumerate(stationarity):
@@ -510,7 +712,9 @@ def solve_contact_forces(
     """Friction-pyramid contact forces that best supply each frame's root wrench.
 
     Frames are grouped by their number of active contacts n; each group is solved by one
-    mapped CasADi QP Function (module docstring), then certified frame by frame.
+    mapped CasADi QP Function (module docstring), then certified frame by frame. With
+    ``sides = 4`` the QP is solved in its exact 3 n-variable form (same solution, about
+    twice as fast); the certificate is always that of the problem stated here.
 
     Parameters
     ----------
@@ -560,6 +764,33 @@ def solve_contact_forces(
         (a ``ValueError``) on bad shapes, non-finite inputs in frames that need them, or
         invalid options.
     """
+    return _solve_contact_forces(
+        root_wrench, contact_points, root_position, active, mu, sides, eps, solver,
+        solver_options, batch, threads, force_tol, infeasible_rtol, formulation="auto",
+    )
+
+
+def _solve_contact_forces(
+    root_wrench: NDArray[np.float64],
+    contact_points: NDArray[np.float64],
+    root_position: NDArray[np.float64],
+    active: NDArray[np.bool_],
+    mu: float,
+    sides: int,
+    eps: float,
+    solver: str,
+    solver_options: Mapping[str, Any] | None,
+    batch: int,
+    threads: int,
+    force_tol: float,
+    infeasible_rtol: float,
+    formulation: str,
+) -> ContactSolution:
+    """:func:`solve_contact_forces` with the QP formulation selectable (tests, benchmark).
+
+    ``formulation`` is 'auto' (reduced for 4-sided pyramids), 'general' or 'reduced';
+    both formulations have the same solution (module docstring).
+    """
     wrench, points, root, active_mask = _validate(
         root_wrench, contact_points, root_position, active
     )
@@ -572,7 +803,9 @@ def solve_contact_forces(
             f"force_tol must be > 0 and infeasible_rtol >= 0, got {force_tol}, {infeasible_rtol}"
         )
     basis = pyramid_basis(mu, sides)
-    _resolve_solver_options(solver, solver_options)  # validate even if no frame has contact
+    # Validate even if no frame has contact.
+    _resolve_solver_options(solver, solver_options)
+    formulation = _resolve_formulation(formulation, basis)
 
     n_frames, n_candidates = active_mask.shape
     n_coeffs = basis.directions.shape[1]
@@ -595,7 +828,7 @@ def solve_contact_forces(
         )
         raw_lam, lam_a, lam_x = _solve_group(
             jacobian, wrench[frames], int(n_contacts), basis, eps, solver,
-            solver_options, int(batch), int(threads),
+            solver_options, int(batch), int(threads), formulation,
         )
         cert = certify_solution(jacobian, wrench[frames], raw_lam, lam_a, lam_x, basis, eps)
         objective_floor = cert["unconstrained_objective"] * (1.0 - 1e-9) - 1e-12
