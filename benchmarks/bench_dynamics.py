@@ -50,10 +50,10 @@ def peak_rss_mib() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
-def build_corpus(folder: Path, n_frames: int) -> tuple[pd.DataFrame, Path]:
+def build_corpus(folder: Path, n_frames: int, clip_seconds: float) -> tuple[pd.DataFrame, Path]:
     """Demo clips as BVH, a manifest listing them until ``n_frames``, and their bodies."""
     paths, models = [], []
-    for path in write_demo_corpus(folder, duration_s=6.0):
+    for path in write_demo_corpus(folder, duration_s=clip_seconds):
         motion = read_clip(path, CORPUS)
         paths.append((path, motion.subject, motion.n_frames))
     for subject in pd.read_csv(folder / "subjects.csv").itertuples():
@@ -85,6 +85,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=200_000)
     parser.add_argument("--threads", type=int, default=2, help="QP threads of the single-process run")
+    parser.add_argument("--clip-seconds", type=float, default=6.0,
+                        help="length of each demo clip (per-clip overheads weigh more in short clips)")
     parser.add_argument("--shard-worker", nargs=3, metavar=("MANIFEST", "BODIES", "OUT"), help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.shard_worker:  # one of the two parallel shard processes
@@ -95,9 +97,10 @@ def main() -> None:
 
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
-        manifest, body_path = build_corpus(folder, args.frames)
+        manifest, body_path = build_corpus(folder, args.frames, args.clip_seconds)
         frames = int(manifest["frames"].sum())
-        print(f"corpus: {len(manifest)} clips, {frames} frames, 31 joints, CMU-style BVH at 120 Hz")
+        print(f"corpus: {len(manifest)} clips of {args.clip_seconds:g} s, {frames} frames, 31 joints, "
+              "CMU-style BVH at 120 Hz")
 
         # Warm-up (CasADi Function construction per contact count), then the timed runs.
         run_shard(manifest.iloc[:10], body_path, folder / "warm.parquet", args.threads)

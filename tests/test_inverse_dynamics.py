@@ -19,7 +19,8 @@ import pytest
 
 from torquelimits.body import BodyModel
 from torquelimits.bvh import read_bvh
-from torquelimits.inverse_dynamics import DynamicsSettings, clip_dynamics, process_shard, samples_table
+from torquelimits.inverse_dynamics import (DynamicsSettings, clip_contacts, clip_dynamics, process_shard,
+                                           samples_table, solve_dynamics)
 from torquelimits.motion import Motion, MotionError, Skeleton, forward_kinematics
 
 G = 9.81
@@ -76,6 +77,21 @@ def test_standing_still_ground_force_is_weight_and_torques_are_static_gravity_to
             if segment in subtree:
                 moment += np.cross(result.contact_points[frame, c] - positions[frame, j], result.forces[frame, c])
         np.testing.assert_allclose(result.joint_torques[frame, j], -moment, atol=1e-6 * weight)
+
+
+def test_clips_solved_together_equal_clips_solved_alone():
+    skeleton, body = standing_body()
+    still = still_motion(skeleton)
+    t = np.arange(150) / 120.0
+    bob = Motion(skeleton, still_motion(skeleton, 150).root_position + np.c_[0 * t, 0 * t, 0.02 * np.sin(4 * t)],
+                 still_motion(skeleton, 150).rotations, 120.0, "bob", "s", "bob.bvh")
+    settings = DynamicsSettings()
+    together = solve_dynamics([clip_contacts(m, body, settings) for m in (still, bob)], body, settings)
+    for motion, joint in zip((still, bob), together):
+        alone = clip_dynamics(motion, body, settings)
+        np.testing.assert_array_equal(joint.status, alone.status)
+        np.testing.assert_allclose(joint.joint_torques, alone.joint_torques, rtol=1e-12, atol=1e-9)
+        np.testing.assert_allclose(joint.forces, alone.forces, rtol=1e-12, atol=1e-9)
 
 
 def _is_descendant(parents: np.ndarray, k: int, j: int) -> bool:

@@ -34,6 +34,10 @@ from torquelimits.kinematics import DEFAULT_CUTOFF_HZ, DEFAULT_FILTER_ORDER, Kin
 from torquelimits.motion import Motion, MotionError, forward_kinematics
 from torquelimits.rnea import external_generalized_forces, rnea
 
+#: Frames of one subject that RNEA and the QP take at once: large enough that per-call
+#: overheads vanish (720-frame clips one by one ran the stage at 60 % of the speed of
+#: 2880-frame clips), small enough to bound memory (benchmarks/bench_dynamics.py prints it).
+BATCH_FRAMES = 16384
 #: Feet the stage requires: a clip whose skeleton has none of them cannot stand on the ground.
 FOOT_SEGMENTS = ("LeftFoot", "RightFoot", "LeftToeBase", "RightToeBase")
 
@@ -122,17 +126,24 @@ def contact_candidates(body: BodyModel, names: tuple[str, ...]) -> tuple[np.ndar
     return np.asarray(segments, dtype=np.int64), np.concatenate(points)
 
 
-def clip_dynamics(motion: Motion, body: BodyModel, settings: DynamicsSettings,
-                  timings: dict[str, float] | None = None) -> ClipDynamics:
-    """Contact forces and joint torques for every frame of one clip.
+@dataclass(frozen=True)
+class ClipContacts:
+    """The per-clip half of the stage: filtered kinematics and contact flags (see ClipDynamics)."""
 
-    Parameters
-    ----------
-    motion : Motion with J joints, T frames
-    body : BodyModel on the same skeleton (same joint names and order)
-    settings : DynamicsSettings
-    timings : dict, optional
-        Wall time per step (s) is added to it (for the benchmark).
+    motion: Motion
+    kinematics: Kinematics
+    contact_points: np.ndarray
+    contact_segments: np.ndarray
+    active: np.ndarray
+    ground: GroundPlane
+
+
+def clip_contacts(motion: Motion, body: BodyModel, settings: DynamicsSettings,
+                  timings: dict[str, float] | None = None) -> ClipContacts:
+    """Kinematics, contact candidates, the clip's ground plane and contact flags of one clip.
+
+    These depend on the clip as a whole (the filter, the ground); the rest of the stage is
+    frame by frame and runs on many clips at once (:func:`solve_dynamics`).
 
     Raises
     ------
@@ -153,7 +164,6 @@ def clip_dynamics(motion: Motion, body: BodyModel, settings: DynamicsSettings,
                                    settings.filter_order)
         except ValueError as exc:
             raise MotionError(f"{where}: {exc}") from None
-
     with _timed(timings, "contacts"):
         segments, local_points = contact_candidates(body, skeleton.names)
         positions, orientations = forward_kinematics(skeleton, kin.root_position, kin.rotations)
@@ -161,7 +171,32 @@ def clip_dynamics(motion: Motion, body: BodyModel, settings: DynamicsSettings,
         velocity = np.gradient(points, 1.0 / motion.frame_rate, axis=0)
         ground = estimate_ground(points, velocity, settings.speed_tol, settings.ground_percentile)
         active = detect_contacts(points, velocity, ground, settings.height_tol, settings.speed_tol)
+    return ClipContacts(motion, kin, points, segments, active, ground)
 
+
+def _concatenate(parts: list[Kinematics]) -> Kinematics:
+    """Frames of several clips as one Kinematics (the frame-by-frame steps do not mix frames)."""
+    if len(parts) == 1:
+        return parts[0]
+    fields = ("root_position", "rotations", "root_velocity", "root_acceleration", "angular_velocity",
+              "angular_acceleration")
+    return Kinematics(frame_rate=parts[0].frame_rate, cutoff_hz=parts[0].cutoff_hz,
+                      **{f: np.concatenate([getattr(k, f) for k in parts]) for f in fields})
+
+
+def solve_dynamics(clips: list[ClipContacts], body: BodyModel, settings: DynamicsSettings,
+                   timings: dict[str, float] | None = None) -> list[ClipDynamics]:
+    """Contact forces and joint torques of clips of one subject, all frames in one pass.
+
+    RNEA, the QP and the torques are frame by frame, so the clips' frames are stacked and
+    processed together: per-call overheads (31 bodies, a few contact counts) are paid once per
+    batch rather than once per clip, which matters for corpora of short clips.
+    """
+    skeleton = clips[0].motion.skeleton
+    kin = _concatenate([c.kinematics for c in clips])
+    points = np.concatenate([c.contact_points for c in clips])
+    active = np.concatenate([c.active for c in clips])
+    segments = clips[0].contact_segments
     with _timed(timings, "rnea"):
         model = (skeleton.parents, skeleton.offsets, body.mass, body.com, body.inertia)
         free = rnea(*model, kin, gravity=(0.0, 0.0, -settings.gravity))
@@ -191,7 +226,33 @@ def clip_dynamics(motion: Motion, body: BodyModel, settings: DynamicsSettings,
     weight = float(np.sum(body.mass)) * settings.gravity
     lifted = (status == "no_contact") & (np.linalg.norm(free.root_wrench[:, :3], axis=1) > settings.infeasible_rtol * weight)
     status[lifted] = "infeasible"
-    return ClipDynamics(kin, points, segments, active, ground, solution.forces, status, residual, torques)
+    results, start = [], 0
+    for clip in clips:
+        frames = slice(start, start + clip.kinematics.n_frames)
+        start = frames.stop
+        results.append(ClipDynamics(clip.kinematics, clip.contact_points, segments, clip.active, clip.ground,
+                                    solution.forces[frames], status[frames], residual[frames], torques[frames]))
+    return results
+
+
+def clip_dynamics(motion: Motion, body: BodyModel, settings: DynamicsSettings,
+                  timings: dict[str, float] | None = None) -> ClipDynamics:
+    """Contact forces and joint torques for every frame of one clip.
+
+    Parameters
+    ----------
+    motion : Motion with J joints, T frames
+    body : BodyModel on the same skeleton (same joint names and order)
+    settings : DynamicsSettings
+    timings : dict, optional
+        Wall time per step (s) is added to it (for the benchmark).
+
+    Raises
+    ------
+    MotionError
+        See :func:`clip_contacts`.
+    """
+    return solve_dynamics([clip_contacts(motion, body, settings, timings)], body, settings, timings)[0]
 
 
 def samples_table(motion: Motion, result: ClipDynamics, corpus: str) -> pa.Table:
@@ -264,9 +325,11 @@ def process_shard(manifest: pd.DataFrame, corpus: dict[str, Any], bodies: dict[s
                   log=None, timings: dict[str, float] | None = None) -> tuple[pd.DataFrame, pd.DataFrame]:
     """Run the stage on every clip of a shard, streaming samples into one Parquet file.
 
-    Clips are written one at a time (a ``pyarrow.parquet.ParquetWriter``), so memory does not
-    grow with the number of clips. A clip that fails is listed in the returned rejected table
-    with its reason and the shard goes on, unless ``strict``.
+    Clips are taken subject by subject; the frame-by-frame steps run on up to
+    :data:`BATCH_FRAMES` frames of one subject at a time and the samples are streamed out (a
+    ``pyarrow.parquet.ParquetWriter``), so memory does not grow with the number of clips. A
+    clip that fails is listed in the returned rejected table with its reason and the shard goes
+    on, unless ``strict``.
 
     Parameters
     ----------
@@ -288,32 +351,52 @@ def process_shard(manifest: pd.DataFrame, corpus: dict[str, Any], bodies: dict[s
 
     summaries, rejected = [], []
     writer = None
+    pending: list[ClipContacts] = []
+
+    def reject(clip_id: str, path: str, exc: Exception) -> None:
+        if strict:
+            raise exc
+        rejected.append({"clip_id": clip_id, "path": path, "reason": str(exc)})
+        if log:
+            log(f"rejected {clip_id}: {exc}")
+
+    def flush() -> None:
+        nonlocal writer
+        if not pending:
+            return
+        body = bodies[pending[0].motion.subject]
+        results = solve_dynamics(pending, body, settings, timings)
+        for clip, result in zip(pending, results):
+            motion = clip.motion
+            with _timed(timings, "table"):
+                table = samples_table(motion, result, corpus["name"])
+            with _timed(timings, "write"):
+                if writer is None:
+                    # Dictionary pages for the repeated strings only: trying them on the float
+                    # columns costs 40 % of the write time and saves nothing.
+                    writer = pq.ParquetWriter(samples_path, table.schema, use_dictionary=STRING_COLUMNS)
+                writer.write_table(table)
+            summaries.append(clip_summary(motion, body, result, corpus["name"], settings.gravity))
+            if log:
+                s = summaries[-1]
+                log(f"{motion.clip_id}: {s['frames']} frames, residual force median "
+                    f"{s['residual_force_median_pct_bw']:.1f} % BW, contact in {100 * s['contact_fraction']:.0f} %")
+        pending.clear()
+
     try:
-        for row in manifest.sort_values("clip_id").itertuples():
+        for row in manifest.sort_values(["subject", "clip_id"]).itertuples():
+            if pending and (row.subject != pending[0].motion.subject
+                            or sum(c.kinematics.n_frames for c in pending) >= BATCH_FRAMES):
+                flush()
             try:
                 with _timed(timings, "read"):
                     motion = read_clip(row.path, corpus, clip_id=row.clip_id, subject=row.subject)
                 if row.subject not in bodies:
                     raise MotionError(f"{row.path}: no body model for subject {row.subject!r}")
-                result = clip_dynamics(motion, bodies[row.subject], settings, timings)
-                with _timed(timings, "table"):
-                    table = samples_table(motion, result, corpus["name"])
+                pending.append(clip_contacts(motion, bodies[row.subject], settings, timings))
             except (MotionError, ValueError) as exc:
-                if strict:
-                    raise
-                rejected.append({"clip_id": row.clip_id, "path": row.path, "reason": str(exc)})
-                if log:
-                    log(f"rejected {row.clip_id}: {exc}")
-                continue
-            with _timed(timings, "write"):
-                if writer is None:
-                    writer = pq.ParquetWriter(samples_path, table.schema)
-                writer.write_table(table)
-            summaries.append(clip_summary(motion, bodies[row.subject], result, corpus["name"], settings.gravity))
-            if log:
-                s = summaries[-1]
-                log(f"{row.clip_id}: {s['frames']} frames, residual force median "
-                    f"{s['residual_force_median_pct_bw']:.1f} % BW, contact in {100 * s['contact_fraction']:.0f} %")
+                reject(row.clip_id, row.path, exc)
+        flush()
     finally:
         if writer is not None:
             writer.close()
@@ -322,6 +405,7 @@ def process_shard(manifest: pd.DataFrame, corpus: dict[str, Any], bodies: dict[s
     return pd.DataFrame(summaries), pd.DataFrame(rejected, columns=["clip_id", "path", "reason"])
 
 
+STRING_COLUMNS = ["corpus", "clip", "subject", "joint", "qp_status"]
 SAMPLE_SCHEMA = pa.schema(
     [("corpus", pa.string()), ("clip", pa.string()), ("subject", pa.string()), ("frame", pa.int32()),
      ("time", pa.float64()), ("joint", pa.string())]
