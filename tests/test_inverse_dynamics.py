@@ -18,7 +18,6 @@ import numpy as np
 import pytest
 
 from torquelimits.body import BodyModel
-from torquelimits.bvh import read_bvh
 from torquelimits.inverse_dynamics import (DynamicsSettings, clip_contacts, clip_dynamics, process_shard,
                                            samples_table, solve_dynamics)
 from torquelimits.motion import Motion, MotionError, Skeleton, forward_kinematics

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import numpy as np
 import pandas as pd
-import pytest
 
 from torquelimits.inverse_dynamics import samples_table
 from torquelimits.joint_coordinates import hinge_coordinates, orient_flexion_axis, principal_rotation_axis

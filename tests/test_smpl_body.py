@@ -7,7 +7,6 @@ import types
 
 import numpy as np
 import pytest
-import trimesh
 
 from torquelimits.body import build_body_model
 from torquelimits.smpl_body import (

@@ -3,7 +3,6 @@
 import numpy as np
 import pandas as pd
 import pytest
-import trimesh
 
 from torquelimits.body import BodyModelError
 from torquelimits.subject_bodies import (

@@ -9,7 +9,6 @@ is a no-op, and different content under the same version is refused.
 from __future__ import annotations
 
 import json
-import shutil
 import subprocess
 import sys
 from pathlib import Path

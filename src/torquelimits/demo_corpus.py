@@ -533,7 +533,6 @@ def _gait_foot(t: np.ndarray, first_strike: float, align: float, gait: _Gait,
     # Swing from this step's toe-off pose to the next step's heel-strike pose.
     swing_time = (1.0 - gait.toe_off) * P
     u = (p - gait.toe_off) / (1.0 - gait.toe_off)
-    zero = np.zeros(2)
     lift, land = np.array([0.0, gait.lift_acceleration]), np.array([0.0, gait.land_acceleration])
     start = toe_world - arm
     end = after + foot.heel - _rotate_sagittal(foot.heel, np.full(len(t), gait.pitch_strike))
