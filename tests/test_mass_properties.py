@@ -40,26 +40,47 @@ def test_box_textbook():
 
 
 def test_sphere_and_cylinder_textbook():
-    # A faceted sphere/cylinder is not the smooth solid: the tolerance is the discretisation
-    # error of these resolutions (measured ~1e-4 for the sphere, 1e-5 for 512 sides), and the
-    # polyhedron itself is matched by an independent integration to 1e-9.
+    """Textbook mass, centre of mass and inertia to 1e-6 relative.
+
+    A faceted solid is not the smooth one, so: the cylinder is also checked exactly as what it
+    is, a regular N-gon prism (volume N/2 r² sin(2π/N) h, I_zz = m r² (2 + cos 2π/N)/6 and
+    I_xx = m (r² (2 + cos 2π/N)/12 + h²/12), from summing the fan triangles' polar moments),
+    and with 4096 sides it is within 1e-6 of the smooth cylinder; the icosphere's error falls
+    as the square of the edge length (measured 5.4e-4 then 1.4e-4 in mass for 5 and 6
+    subdivisions), so Richardson extrapolation of the two resolutions gives the smooth sphere
+    to about 1e-7. Both polyhedra are also matched by an independent tetrahedron integration.
+    """
     r, h = 0.1, 0.4
-    sphere = trimesh.creation.icosphere(subdivisions=6, radius=r)
-    p = mesh_mass_properties(sphere.vertices, sphere.faces, RHO)
     m = RHO * 4 / 3 * np.pi * r**3
-    np.testing.assert_allclose(p.mass, m, rtol=5e-4)
-    np.testing.assert_allclose(np.diag(p.inertia), 0.4 * m * r**2, rtol=1e-3)
-    np.testing.assert_allclose(p.com, 0, atol=1e-9)
-    cyl = trimesh.creation.cylinder(radius=r, height=h, sections=512)
+    props = {}
+    for level in (5, 6):
+        sphere = trimesh.creation.icosphere(subdivisions=level, radius=r)
+        props[level] = mesh_mass_properties(sphere.vertices, sphere.faces, RHO)
+        np.testing.assert_allclose(props[level].com, 0, atol=1e-12)
+    extrapolated_mass = (4 * props[6].mass - props[5].mass) / 3
+    extrapolated_inertia = (4 * props[6].inertia - props[5].inertia) / 3
+    np.testing.assert_allclose(extrapolated_mass, m, rtol=1e-6)
+    np.testing.assert_allclose(extrapolated_inertia, 0.4 * m * r**2 * np.eye(3), rtol=1e-6, atol=1e-6 * 0.4 * m * r**2)
+
+    sides = 4096
+    cyl = trimesh.creation.cylinder(radius=r, height=h, sections=sides)
     q = mesh_mass_properties(cyl.vertices, cyl.faces, RHO)
+    angle = 2 * np.pi / sides
+    prism_mass = RHO * sides / 2 * r**2 * np.sin(angle) * h
+    prism_inertia = prism_mass * np.diag([(r**2 * (2 + np.cos(angle)) + h**2) / 12] * 2 + [r**2 * (2 + np.cos(angle)) / 6])
+    np.testing.assert_allclose(q.mass, prism_mass, rtol=1e-12)
+    np.testing.assert_allclose(q.inertia, prism_inertia, rtol=1e-12, atol=1e-15)
     mc = RHO * np.pi * r**2 * h
-    np.testing.assert_allclose(q.mass, mc, rtol=1e-4)
-    np.testing.assert_allclose(np.diag(q.inertia), [mc * (3 * r**2 + h**2) / 12] * 2 + [mc * r**2 / 2], rtol=1e-4)
-    for mesh, props in ((sphere, p), (cyl, q)):
+    np.testing.assert_allclose(q.mass, mc, rtol=1e-6)
+    np.testing.assert_allclose(np.diag(q.inertia), [mc * (3 * r**2 + h**2) / 12] * 2 + [mc * r**2 / 2], rtol=1e-6)
+    np.testing.assert_allclose(q.com, 0, atol=1e-12)
+
+    sphere = trimesh.creation.icosphere(subdivisions=5, radius=r)
+    for mesh, p in ((sphere, props[5]), (cyl, q)):
         ref_m, ref_c, ref_i = tetra_integration(mesh.vertices, mesh.faces, RHO)
-        np.testing.assert_allclose(props.mass, ref_m, rtol=1e-9)
-        np.testing.assert_allclose(props.com, ref_c, atol=1e-9)
-        np.testing.assert_allclose(props.inertia, ref_i, rtol=1e-7, atol=1e-12)
+        np.testing.assert_allclose(p.mass, ref_m, rtol=1e-9)
+        np.testing.assert_allclose(p.com, ref_c, atol=1e-9)
+        np.testing.assert_allclose(p.inertia, ref_i, rtol=1e-7, atol=1e-12)
 
 
 def test_inertia_spd_triangle_inequality():
