@@ -437,7 +437,8 @@ def model_card(name: str, version: str, fitted: Sequence[FittedLimit], coords: p
     ]
     lines += [f"- `{item.filename}`: {item.grid.joint} {item.grid.side} {item.action} limit, "
               f"grid fit RMSE {item.summary['fit_rmse_grid_nm']:.3g} N m, "
-              f"{item.summary['n_cells_filled']}/{item.summary['n_cells']} cells filled"
+              f"{item.summary['n_cells_filled']} of {item.summary['n_cells']} cells empty, "
+              "filled from the nearest non-empty cell"
               for item in fitted]
     lines += ["", "## Known limits",
               "- Limits are what the corpus shows, not maximal voluntary strength: motions that "
