@@ -141,31 +141,21 @@ def _angular_accelerations(motion):
     return np.linalg.norm(np.diff(omega, axis=0), axis=2) * RATE
 
 
-@pytest.mark.parametrize("clip", ["walk", "squat", "crouch"])
-def test_joint_motion_is_smooth(corpus, clip):
-    # The dynamics stage differentiates joint angles twice, so they must be smooth: joint
-    # angular accelerations in normal walking stay within about ±200 rad/s² (swing-phase knee
-    # and ankle, Winter 2009 normative data); the slow squat and crouch far below that. A
-    # velocity jump of 0.1 rad/s in one frame alone would show as 0.1 * 120 = 12 rad/s².
+# The dynamics stage differentiates joint angles twice, so they must be smooth. Slow clips:
+# joint angular accelerations in normal walking stay within about ±200 rad/s² (swing-phase knee
+# and ankle, Winter 2009 normative data), the squat and crouch far below that; a velocity jump of
+# 0.1 rad/s in one frame alone would show as 0.1 * 120 = 12 rad/s². Running and jumping are C1:
+# impact-free running joint accelerations reach a few hundred rad/s² (foot at touchdown); 600
+# rad/s² is 5 rad/s per frame at 120 Hz, far below what a velocity discontinuity at touchdown or
+# toe-off (tens of rad/s) would give.
+@pytest.mark.parametrize("clip,limit", [("walk", 200.0), ("squat", 200.0), ("crouch", 200.0),
+                                        ("run", 600.0), ("jump", 600.0)])
+def test_joint_motion_is_smooth(corpus, clip, limit):
     for subject in ("demo1", "demo2"):
         motion = _clip(corpus, subject, clip)
         acc = _angular_accelerations(motion)
         worst = np.unravel_index(np.argmax(acc), acc.shape)
-        assert acc.max() < 200.0, (f"{subject}_{clip}: {motion.skeleton.names[worst[1]]} at frame "
-                                   f"{worst[0] + 1}: {acc.max():.0f} rad/s²")
-
-
-@pytest.mark.parametrize("clip", ["run", "jump"])
-def test_fast_motions_are_continuous_in_velocity(corpus, clip):
-    # Running and jumping are C1: the angular velocity of no joint changes by more than a
-    # bounded acceleration between frames. Impact-free running joint accelerations reach a few
-    # hundred rad/s² (foot at touchdown); 600 rad/s² is 5 rad/s per frame at 120 Hz, far below
-    # what a velocity discontinuity at touchdown or toe-off (tens of rad/s) would give.
-    for subject in ("demo1", "demo2"):
-        motion = _clip(corpus, subject, clip)
-        acc = _angular_accelerations(motion)
-        worst = np.unravel_index(np.argmax(acc), acc.shape)
-        assert acc.max() < 600.0, (f"{subject}_{clip}: {motion.skeleton.names[worst[1]]} at frame "
+        assert acc.max() < limit, (f"{subject}_{clip}: {motion.skeleton.names[worst[1]]} at frame "
                                    f"{worst[0] + 1}: {acc.max():.0f} rad/s²")
 
 

@@ -24,7 +24,7 @@ from torquelimits.mass_properties import (
     linear_transform,
     voxel_mass_properties,
 )
-from torquelimits.motion import Skeleton, forward_kinematics
+from torquelimits.motion import Skeleton, rest_pose
 
 #: Default tissue density, kg/m³ (the paper's value, config key ``density``).
 DEFAULT_DENSITY = 985.0
@@ -209,12 +209,6 @@ def _rotation_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.eye(3) + s * kx + (1 - c) * kx @ kx
 
 
-def _rest_positions(skeleton: Skeleton) -> np.ndarray:
-    """(J, 3) m joint positions of the rest pose (root at the origin)."""
-    identity = np.tile([0.0, 0.0, 0.0, 1.0], (1, skeleton.n_joints, 1))
-    return forward_kinematics(skeleton, np.zeros((1, 3)), identity)[0][0]
-
-
 def _check_map(mesh: BodyMesh, skeleton: Skeleton, segment_map: Mapping[str, Sequence[str]]) -> None:
     for name in skeleton.names:
         if name not in segment_map:
@@ -324,7 +318,7 @@ def build_body_model(
     props, volume_factor = segment_mass_properties(mesh, density, voxel_size)
     face_segment = segment_faces(mesh.faces, mesh.weights)
     mesh_index = {name: b for b, name in enumerate(mesh.segment_names)}
-    rest = _rest_positions(skeleton)
+    rest = rest_pose(skeleton)[0][0]
     n = skeleton.n_joints
 
     # Mesh joint of each skeleton bone: the head of its first mapped mesh segment.

@@ -67,7 +67,7 @@ import pandas as pd
 from scipy.spatial.transform import Rotation
 
 from torquelimits.bvh import write_bvh
-from torquelimits.motion import Motion, Skeleton, forward_kinematics
+from torquelimits.motion import Motion, Skeleton, forward_kinematics, identity_rotations
 
 #: Internal (Z-up) directions of CMU's anatomical axes (left = +X, up = +Y, forward = +Z in the
 #: file) after the reader's +90° turn about X.
@@ -264,7 +264,7 @@ def _compose_rotations(skeleton: Skeleton, design: _Design) -> np.ndarray:
     each wrist (``@Hand``) flexes by 30 % of its elbow flexion plus 10 % of its shoulder swing.
     """
     n, names = design.n, skeleton.names
-    quats = np.tile([0.0, 0.0, 0.0, 1.0], (n, skeleton.n_joints, 1))
+    quats = identity_rotations(n, skeleton.n_joints)
 
     def put(joint: str, rotation: Rotation) -> None:
         quats[:, names.index(joint)] = rotation.as_quat()
@@ -963,8 +963,7 @@ def make_clip(subject: Subject, clip: str, frame_rate: float = 120.0, duration_s
 def with_reference_frame(motion: Motion) -> Motion:
     """The motion with a T reference pose prepended, as CMU does: all local rotations identity,
     root at the first frame's position."""
-    n_joints = motion.skeleton.n_joints
-    rest = np.tile([0.0, 0.0, 0.0, 1.0], (1, n_joints, 1))
+    rest = identity_rotations(1, motion.skeleton.n_joints)
     return Motion(motion.skeleton, np.vstack([motion.root_position[:1], motion.root_position]),
                   np.concatenate([rest, motion.rotations]), motion.frame_rate, motion.clip_id,
                   motion.subject, motion.source)

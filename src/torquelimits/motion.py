@@ -156,14 +156,25 @@ def segment_tips(skeleton: Skeleton, positions: np.ndarray, orientations: np.nda
     return tips
 
 
-def rest_height(skeleton: Skeleton) -> float:
-    """Standing height of the rest pose: vertical extent of all joints and End Sites, m.
+def identity_rotations(n_frames: int, n_joints: int) -> np.ndarray:
+    """Local rotations of the rest pose: identity quaternions (x, y, z, w), (T, J, 4)."""
+    return np.tile([0.0, 0.0, 0.0, 1.0], (n_frames, n_joints, 1))
 
-    At rest every local rotation is the identity, so world positions are cumulative offsets.
+
+def rest_pose(skeleton: Skeleton) -> tuple[np.ndarray, np.ndarray]:
+    """Forward kinematics of the rest pose with the root at the origin.
+
+    Returns
+    -------
+    positions : (1, J, 3) float, m
+    orientations : (1, J, 3, 3) float (all identity)
     """
-    n = skeleton.n_joints
-    identity = np.tile([0.0, 0.0, 0.0, 1.0], (1, n, 1))
-    positions, orientations = forward_kinematics(skeleton, np.zeros((1, 3)), identity)
+    return forward_kinematics(skeleton, np.zeros((1, 3)), identity_rotations(1, skeleton.n_joints))
+
+
+def rest_height(skeleton: Skeleton) -> float:
+    """Standing height of the rest pose: vertical extent of all joints and End Sites, m."""
+    positions, orientations = rest_pose(skeleton)
     tips = segment_tips(skeleton, positions, orientations)
     z = np.concatenate([positions[0, :, 2], tips[0, :, 2][~np.isnan(tips[0, :, 2])]])
     return float(z.max() - z.min())
