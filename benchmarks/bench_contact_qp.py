@@ -33,7 +33,7 @@ from scipy.optimize import nnls
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "src"))
 
-from torquelimits.contact_qp import (  # noqa: E402
+from torquelimits.dynamics.contact_qp import (  # noqa: E402
     DEFAULT_EPS,
     DEFAULT_FORCE_TOL,
     DEFAULT_INFEASIBLE_RTOL,
@@ -41,7 +41,7 @@ from torquelimits.contact_qp import (  # noqa: E402
     _solve_group,
     mapped_qp_function,
 )
-from torquelimits.contacts import contact_jacobian, pyramid_basis  # noqa: E402
+from torquelimits.dynamics.contacts import contact_jacobian, pyramid_basis  # noqa: E402
 
 SETTINGS = {
     "daqp": ("daqp", None),

@@ -2,7 +2,7 @@
 
 On a synthetic corpus of at least 200,000 frames (the demo clips, written as BVH and listed
 many times over, so that reading and parsing are part of the stage), run
-:func:`torquelimits.inverse_dynamics.process_shard` as the Snakemake rule does and print:
+:func:`torquelimits.dynamics.shard.process_shard` as the Snakemake rule does and print:
 * frames per second of each step (read, kinematics, contacts, RNEA, QP, table, write) and
   of the whole stage, single process;
 * the whole stage with the corpus split into two shards run as two processes at once (what
@@ -30,14 +30,14 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from torquelimits.anny_body import anny_body_mesh, fit_anny_phenotype
-from torquelimits.body import CMU_ANNY_SEGMENT_MAP, build_body_model, read_body_table, write_body_table
-from torquelimits.contact_qp import DEFAULT_EPS, DEFAULT_SOLVER_OPTIONS, _solve_group, mapped_qp_function
-from torquelimits.contacts import contact_jacobian, pyramid_basis
-from torquelimits.corpus import read_clip
-from torquelimits.demo_corpus import write_demo_corpus
-from torquelimits.inverse_dynamics import DynamicsSettings, clip_dynamics, process_shard
-from torquelimits.rnea import rnea
+from torquelimits.body.anny import anny_body_mesh, fit_anny_phenotype
+from torquelimits.body.segments import CMU_ANNY_SEGMENT_MAP, build_body_model, read_body_table, write_body_table
+from torquelimits.dynamics.contact_qp import DEFAULT_EPS, DEFAULT_SOLVER_OPTIONS, _solve_group, mapped_qp_function
+from torquelimits.dynamics.contacts import contact_jacobian, pyramid_basis
+from torquelimits.ingest.corpus import read_clip
+from torquelimits.demo.corpus import write_demo_corpus
+from torquelimits.dynamics.shard import DynamicsSettings, clip_dynamics, process_shard
+from torquelimits.dynamics.rnea import rnea
 
 sys.path.insert(0, str(Path(__file__).parent))
 from bench_contact_qp import reference  # noqa: E402  (the exact NNLS reference)

@@ -26,8 +26,8 @@ from scipy.spatial.transform import Rotation
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 
-from torquelimits.kinematics import DEFAULT_CUTOFF_HZ, joint_kinematics  # noqa: E402
-from torquelimits.rnea import external_generalized_forces, rnea  # noqa: E402
+from torquelimits.dynamics.kinematics import DEFAULT_CUTOFF_HZ, joint_kinematics  # noqa: E402
+from torquelimits.dynamics.rnea import external_generalized_forces, rnea  # noqa: E402
 
 CMU_PARENTS = np.array(
     [-1, 0, 1, 2, 3, 4, 0, 6, 7, 8, 9, 0, 11, 12, 13, 14, 15, 13, 17, 18, 19, 20, 21, 20, 13, 24, 25, 26, 27, 28, 27]

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from torquelimits.subject_bodies import SubjectInfo, build_subject_model
+from torquelimits.body.subjects import SubjectInfo, build_subject_model
 
 SHARED = Path(__file__).resolve().parents[2] / "shared"
 #: de Leva 1996 (J. Biomech. 29:1223-1230), males: % of body mass (trunk = its three parts).

@@ -20,10 +20,10 @@ REPO = Path(__file__).resolve().parents[1]
 SHARED = REPO.parent / "shared"
 sys.path.insert(0, str(REPO / "tests"))
 from test_published_strength import anderson_active_torque
-from torquelimits.bvh import read_bvh
-from torquelimits.inverse_dynamics import DynamicsSettings, clip_dynamics, samples_table
-from torquelimits.joint_coordinates import hinge_coordinates, orient_flexion_axis, principal_rotation_axis
-from torquelimits.subject_bodies import SubjectInfo, build_subject_model
+from torquelimits.ingest.bvh import read_bvh
+from torquelimits.dynamics.shard import DynamicsSettings, clip_dynamics, samples_table
+from torquelimits.limits.coordinates import hinge_coordinates, orient_flexion_axis, principal_rotation_axis
+from torquelimits.body.subjects import SubjectInfo, build_subject_model
 p = str(SHARED / 'mocap/cmu/02_01.bvh')
 body, _ = build_subject_model("02", p, {"name": "cmu", "format": "bvh", "length_unit": 0.0254/0.45, "up_axis": "y"}, {"density": 985.0}, info=SubjectInfo(height=1.75, gender=0.0))
 m = read_bvh(p, length_unit=0.0254/0.45)

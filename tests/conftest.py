@@ -35,7 +35,7 @@ def cmu_walk_body(cmu_walk):
     Subject 02 has no published stature; 1.75 m is typical of an adult male, and the mocap leg
     length gives 1.72 m (``subject_bodies``), so either is a fair test body.
     """
-    from torquelimits.subject_bodies import SubjectInfo, build_subject_model
+    from torquelimits.body.subjects import SubjectInfo, build_subject_model
 
     corpus = {"name": "cmu", "format": "bvh", "length_unit": 0.0254 / 0.45, "up_axis": "y"}
     model, _ = build_subject_model("02", str(cmu_walk), corpus, {"density": 985.0},
@@ -46,8 +46,8 @@ def cmu_walk_body(cmu_walk):
 @pytest.fixture(scope="session")
 def cmu_walk_dynamics(cmu_walk, cmu_walk_body):
     """(motion, body, ClipDynamics) of the CMU walk 02_01 with the default settings."""
-    from torquelimits.bvh import read_bvh
-    from torquelimits.inverse_dynamics import DynamicsSettings, clip_dynamics
+    from torquelimits.ingest.bvh import read_bvh
+    from torquelimits.dynamics.shard import DynamicsSettings, clip_dynamics
 
     motion = read_bvh(cmu_walk, length_unit=0.0254 / 0.45)
     return motion, cmu_walk_body, clip_dynamics(motion, cmu_walk_body, DynamicsSettings())

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from torquelimits.amass import AMASSError, read_amass
-from torquelimits.motion import check_motion, rest_height
+from torquelimits.ingest.amass import AMASSError, read_amass
+from torquelimits.core.motion import check_motion, rest_height
 
 from synthetic import synthetic_smpl
 

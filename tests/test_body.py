@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 import trimesh
 
-from torquelimits.body import (
+from torquelimits.body.segments import (
     CMU_ANNY_SEGMENT_MAP, BodyMesh, BodyModelError, build_body_model, read_body_table,
     segment_faces, write_body_table)
-from torquelimits.motion import Skeleton
+from torquelimits.core.motion import Skeleton
 from synthetic import grid_box
 
 RHO = 985.0
@@ -108,7 +108,7 @@ def test_parquet_round_trip(tmp_path):
 
 @pytest.fixture(scope="module")
 def cmu_skeleton(cmu_walk):
-    from torquelimits.corpus import read_clip
+    from torquelimits.ingest.corpus import read_clip
 
     return read_clip(cmu_walk, dict(format="bvh", length_unit=0.056444, up_axis="y")).skeleton
 
@@ -116,7 +116,7 @@ def cmu_skeleton(cmu_walk):
 @pytest.fixture(scope="module")
 def anny_adult(tmp_path_factory, cmu_skeleton):
     pytest.importorskip("anny")
-    from torquelimits.anny_body import anny_body_mesh, fit_anny_phenotype
+    from torquelimits.body.anny import anny_body_mesh, fit_anny_phenotype
 
     cache = tmp_path_factory.mktemp("anny_bodies")
     phenotype = fit_anny_phenotype(height=1.75, gender=0.0)
@@ -174,7 +174,7 @@ def test_contact_points_mirror_and_sit_on_the_sole(anny_adult):
 
 def test_leg_length_fit_matches_drillis_contini(cmu_skeleton):
     pytest.importorskip("anny")
-    from torquelimits.anny_body import (LEG_LENGTH_PER_STATURE, anny_body_mesh, fit_anny_phenotype,
+    from torquelimits.body.anny import (LEG_LENGTH_PER_STATURE, anny_body_mesh, fit_anny_phenotype,
                                         mesh_leg_length, skeleton_leg_length)
 
     leg = skeleton_leg_length(cmu_skeleton)

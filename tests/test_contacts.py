@@ -1,11 +1,11 @@
-"""Tests for torquelimits.contacts: ground height, contact flags, pyramids, contact Jacobian."""
+"""Tests for torquelimits.dynamics.contacts: ground height, contact flags, pyramids, contact Jacobian."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from torquelimits.contacts import (
+from torquelimits.dynamics.contacts import (
     contact_jacobian,
     GroundPlane,
     detect_contacts,

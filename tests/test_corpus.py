@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from torquelimits.bvh import write_bvh
-from torquelimits.corpus import assign_shards, build_manifest, file_sha256
-from torquelimits.motion import Motion, MotionError
+from torquelimits.ingest.bvh import write_bvh
+from torquelimits.ingest.corpus import assign_shards, build_manifest, file_sha256
+from torquelimits.core.motion import Motion, MotionError
 
 from test_bvh import small_motion
 

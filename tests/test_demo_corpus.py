@@ -12,10 +12,10 @@ import pandas as pd
 import pytest
 from scipy.spatial.transform import Rotation
 
-from torquelimits.bvh import read_bvh
-from torquelimits.demo_corpus import (CMU_LENGTH_UNIT, DemoCorpusError, Subject, make_clip,
+from torquelimits.ingest.bvh import read_bvh
+from torquelimits.demo.corpus import (CMU_LENGTH_UNIT, DemoCorpusError, Subject, make_clip,
                                       write_demo_corpus)
-from torquelimits.motion import forward_kinematics, rest_height, segment_tips
+from torquelimits.core.motion import forward_kinematics, rest_height, segment_tips
 
 RATE = 120.0
 DURATION = 4.0

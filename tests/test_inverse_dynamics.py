@@ -17,10 +17,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from torquelimits.body import BodyModel
-from torquelimits.inverse_dynamics import (DynamicsSettings, clip_contacts, clip_dynamics, process_shard,
+from torquelimits.body.segments import BodyModel
+from torquelimits.dynamics.shard import (DynamicsSettings, clip_contacts, clip_dynamics, process_shard,
                                            samples_table, solve_dynamics)
-from torquelimits.motion import Motion, MotionError, Skeleton, forward_kinematics
+from torquelimits.core.motion import Motion, MotionError, Skeleton, forward_kinematics
 
 G = 9.81
 
@@ -113,7 +113,7 @@ def test_skeleton_without_feet_is_a_clear_error():
 def test_too_short_clip_and_nan_frames_are_rejected_not_nan_torques(tmp_path):
     import pandas as pd
 
-    from torquelimits.bvh import write_bvh
+    from torquelimits.ingest.bvh import write_bvh
 
     skeleton, body = standing_body()
     # BVH files of the standing body: a good one, a short one, one with NaN in a frame.

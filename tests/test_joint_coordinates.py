@@ -1,4 +1,4 @@
-"""Tests of torquelimits.joint_coordinates against analytic rotations."""
+"""Tests of torquelimits.limits.coordinates against analytic rotations."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -8,7 +8,7 @@ import pandas as pd
 import pytest
 from scipy.spatial.transform import Rotation
 
-from torquelimits import joint_coordinates as jc
+from torquelimits.limits import coordinates as jc
 
 
 def samples_table(joint_data: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]],
@@ -169,7 +169,7 @@ def test_cmu_walk_knee_axis_and_flexion_range():
     clip = shared / "mocap" / "cmu" / "02_01.bvh"
     if not clip.is_file():
         pytest.skip(f"CMU test clip not found at {clip} (shared material beside the repo)")
-    from torquelimits.bvh import read_bvh
+    from torquelimits.ingest.bvh import read_bvh
 
     motion = read_bvh(clip, length_unit=0.056444)
     names = list(motion.skeleton.names)

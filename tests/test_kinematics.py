@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from torquelimits.kinematics import (
+from torquelimits.dynamics.kinematics import (
     DEFAULT_CUTOFF_HZ,
     ClipTooShortError,
     KinematicsError,
@@ -16,11 +16,13 @@ from torquelimits.kinematics import (
     joint_kinematics,
     lowpass,
     minimum_frames,
+)
+from torquelimits.core.rotations import (
     quaternion_exp,
     quaternion_log,
     quaternion_multiply,
     quaternion_to_matrix,
-    sign_continuous,
+    sign_continuous_cf,
 )
 
 RATE = 120.0
@@ -66,7 +68,7 @@ def test_quaternion_algebra_matches_scipy() -> None:
 def test_sign_continuity_removes_flips_and_keeps_rotations() -> None:
     q = _axis_angle_quaternions(np.array([[0.0, 0.0, 1.0]]), np.linspace(0, 6 * np.pi, 400)[:, None])
     flipped = q * np.where(np.random.default_rng(0).random((400, 1, 1)) < 0.5, -1.0, 1.0)
-    fixed = sign_continuous(flipped)
+    fixed = sign_continuous_cf(flipped.transpose(2, 1, 0)).transpose(2, 1, 0)  # (T, 1, 4) <-> (4, 1, T)
     assert np.all(np.sum(fixed[1:] * fixed[:-1], axis=-1) > 0.0)
     np.testing.assert_allclose(np.abs(np.sum(fixed * q, axis=-1)), 1.0, atol=1e-12)
 
@@ -235,7 +237,7 @@ def test_cmu_walk_kinematics_are_plausible() -> None:
     path = SHARED / "mocap" / "cmu" / "02_01.bvh"
     if not path.is_file():
         pytest.skip(f"shared CMU clip not found at {path}")
-    from torquelimits.bvh import read_bvh
+    from torquelimits.ingest.bvh import read_bvh
 
     motion = read_bvh(path, length_unit=0.056444, up_axis="y")
     kin = joint_kinematics(motion.root_position, motion.rotations, motion.frame_rate)

@@ -1,10 +1,10 @@
-"""Tests of torquelimits.limit_grids with hand-built samples of known answers."""
+"""Tests of torquelimits.limits.grids with hand-built samples of known answers."""
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from torquelimits import limit_grids as lg
+from torquelimits.limits import grids as lg
 
 RULE = lg.GridRule(angle_bins=3, velocity_bins=2)  # paper rule: 10%, 100, k=10
 

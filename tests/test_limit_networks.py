@@ -1,4 +1,4 @@
-"""Tests of torquelimits.limit_networks: fit quality, determinism, ONNX export."""
+"""Tests of torquelimits.limits.networks: fit quality, determinism, ONNX export."""
 from __future__ import annotations
 
 import numpy as np
@@ -6,8 +6,8 @@ import onnx
 import pytest
 import torch
 
-from torquelimits import limit_grids as lg
-from torquelimits import limit_networks as ln
+from torquelimits.limits import grids as lg
+from torquelimits.limits import networks as ln
 
 ANGLE_EDGES = np.linspace(0.0, 2.4, 30)
 VELOCITY_EDGES = np.linspace(-10.0, 10.0, 25)

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from torquelimits.mass_properties import (
+from torquelimits.body.mass_properties import (
     MeshError, interior_voxels, linear_transform, mesh_mass_properties, principal_moments,
     rotate_inertia, shift_inertia, voxel_mass_properties)
 from synthetic import grid_box

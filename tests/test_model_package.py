@@ -12,10 +12,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from torquelimits import limit_networks as ln
-from torquelimits import model_package as mp
+from torquelimits.limits import networks as ln
+from torquelimits.package import build as mp
 
-SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "build_limits.py"
+SCRIPT = Path(__file__).resolve().parents[1] / "workflow" / "scripts" / "build_limits.py"
 JOINTS = {"knee": {"kind": "hinge", "sides": {"left": "LeftLeg", "right": "RightLeg"}},
           "hip": {"kind": "ball", "sides": {"left": "LeftUpLeg"}}}
 
@@ -53,7 +53,7 @@ def _samples(n: int = 4000) -> pd.DataFrame:
 
 
 def _run_script(tmp: Path, limits: dict, tag: str) -> dict:
-    """Run scripts/build_limits.py as Snakemake would, with an injected ``snakemake``."""
+    """Run workflow/scripts/build_limits.py as Snakemake would, with an injected ``snakemake``."""
     receipt = tmp / f"receipt_{tag}.json"
     snakemake = SimpleNamespace(
         input=SimpleNamespace(samples=[str(tmp / "samples.parquet")],
@@ -175,7 +175,7 @@ def test_config_errors_are_clear():
 
 
 def test_pooled_mirrored_sides_give_one_model_per_limit():
-    from torquelimits import joint_coordinates as jc
+    from torquelimits.limits import coordinates as jc
 
     limits = mp.resolve_limits_config({**_limits(Path("unused")), "pool_mirrored_sides": True,
                                        "joints": {"knee": JOINTS["knee"]}})

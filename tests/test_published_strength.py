@@ -15,8 +15,8 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from torquelimits.inverse_dynamics import samples_table
-from torquelimits.joint_coordinates import hinge_coordinates, orient_flexion_axis, principal_rotation_axis
+from torquelimits.dynamics.shard import samples_table
+from torquelimits.limits.coordinates import hinge_coordinates, orient_flexion_axis, principal_rotation_axis
 
 G = 9.81
 

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from torquelimits.kinematics import Kinematics
-from torquelimits.motion import Skeleton, forward_kinematics
-from torquelimits.rnea import DynamicsInputError, RneaResult, rnea
+from torquelimits.dynamics.kinematics import Kinematics
+from torquelimits.core.motion import Skeleton, forward_kinematics
+from torquelimits.dynamics.rnea import DynamicsInputError, RneaResult, rnea
 
 pin = pytest.importorskip("pinocchio", reason="Pinocchio (pip 'pin') is the test-only reference for RNEA")
 
@@ -321,8 +321,8 @@ def test_cmu_walk_mean_vertical_root_force_is_body_weight() -> None:
     """
     from pathlib import Path
 
-    from torquelimits.bvh import read_bvh
-    from torquelimits.kinematics import joint_kinematics
+    from torquelimits.ingest.bvh import read_bvh
+    from torquelimits.dynamics.kinematics import joint_kinematics
 
     path = Path(__file__).resolve().parents[2] / "shared" / "mocap" / "cmu" / "02_01.bvh"
     if not path.is_file():
@@ -350,7 +350,7 @@ def test_cmu_walk_mean_vertical_root_force_is_body_weight() -> None:
 
 def test_external_pass_alone_is_the_difference_of_two_rnea_calls() -> None:
     """rnea(f) = rnea() - external_generalized_forces(f): the cheap second pass for the contact QP."""
-    from torquelimits.rnea import external_generalized_forces
+    from torquelimits.dynamics.rnea import external_generalized_forces
 
     rng = np.random.default_rng(19)
     parents = CMU_PARENTS

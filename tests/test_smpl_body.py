@@ -8,9 +8,9 @@ import types
 import numpy as np
 import pytest
 
-from torquelimits.body import build_body_model
-from torquelimits.smpl_body import (
-    CMU_SMPL_SEGMENT_MAP, SMPL_JOINTS, SMPLModelError, load_smpl_model, smpl_body_mesh)
+from torquelimits.body.segments import build_body_model
+from torquelimits.body.smpl import CMU_SMPL_SEGMENT_MAP, smpl_body_mesh
+from torquelimits.ingest.smpl_model import SMPL_JOINTS, SMPLModelError, load_smpl_model
 from synthetic import synthetic_smpl as synthetic_model
 
 
@@ -58,7 +58,7 @@ def test_betas_shape_the_body_and_joints(tmp_path):
 
 
 def test_body_model_from_smpl_on_cmu_skeleton(cmu_walk):
-    from torquelimits.bvh import read_bvh
+    from torquelimits.ingest.bvh import read_bvh
 
     skeleton = read_bvh(cmu_walk, length_unit=0.056444, up_axis="y").skeleton
     mesh = smpl_body_mesh(synthetic_model(), np.zeros(10))

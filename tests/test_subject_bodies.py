@@ -4,8 +4,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from torquelimits.body import BodyModelError
-from torquelimits.subject_bodies import (
+from torquelimits.body.segments import BodyModelError
+from torquelimits.body.subjects import (
     SubjectInfo, build_subject_models, parse_gender, read_subjects_table)
 from synthetic import synthetic_smpl
 

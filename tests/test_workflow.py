@@ -17,8 +17,8 @@ import pandas as pd
 import pytest
 import yaml
 
-from torquelimits.joint_coordinates import parse_joint_config
-from torquelimits.model_package import resolve_limits_config, verify_package
+from torquelimits.limits.coordinates import parse_joint_config
+from torquelimits.package.build import resolve_limits_config, verify_package
 
 REPO = Path(__file__).resolve().parents[1]
 SNAKEMAKE = [sys.executable, "-m", "snakemake"]

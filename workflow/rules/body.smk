@@ -15,4 +15,4 @@ rule body_model:
     benchmark:
         f"{RESULTS}/benchmarks/{{corpus}}/body_model.tsv"
     script:
-        "../../scripts/body_model.py"
+        "../scripts/body_model.py"

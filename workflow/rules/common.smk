@@ -1,7 +1,6 @@
 # Names shared by the rules: where results go, the corpora by name, their shards.
 RESULTS = config["results"]
 CORPORA = {c["name"]: c for c in config["corpora"]}
-SCRIPTS = f"{workflow.basedir}/scripts"
 
 
 wildcard_constraints:

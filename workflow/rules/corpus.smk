@@ -15,4 +15,4 @@ rule manifest:
     benchmark:
         f"{RESULTS}/benchmarks/{{corpus}}/manifest.tsv"
     script:
-        "../../scripts/manifest.py"
+        "../scripts/manifest.py"

@@ -9,4 +9,4 @@ rule demo_corpus:
     log:
         f"{RESULTS}/logs/demo_corpus.log",
     script:
-        "../../scripts/demo_corpus.py"
+        "../scripts/demo_corpus.py"

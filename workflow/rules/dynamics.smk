@@ -23,7 +23,7 @@ rule dynamics:
     benchmark:
         f"{RESULTS}/benchmarks/{{corpus}}/dynamics_shard{{shard}}.tsv"
     script:
-        "../../scripts/dynamics.py"
+        "../scripts/dynamics.py"
 
 
 rule clip_summary:
@@ -42,4 +42,4 @@ rule clip_summary:
     log:
         f"{RESULTS}/logs/{{corpus}}/clip_summary.log",
     script:
-        "../../scripts/clip_summary.py"
+        "../scripts/clip_summary.py"

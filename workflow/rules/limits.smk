@@ -18,4 +18,4 @@ rule limits:
     benchmark:
         f"{RESULTS}/benchmarks/limits.tsv"
     script:
-        "../../scripts/build_limits.py"
+        "../scripts/build_limits.py"

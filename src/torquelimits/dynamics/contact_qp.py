@@ -105,7 +105,7 @@ import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
 
-from torquelimits.contacts import PyramidBasis, contact_jacobian, pyramid_basis
+from torquelimits.dynamics.contacts import PyramidBasis, contact_jacobian, pyramid_basis
 
 __all__ = [
     "QP_STATUSES",

@@ -16,9 +16,9 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from torquelimits.amass import read_amass
-from torquelimits.bvh import read_bvh
-from torquelimits.motion import Motion, MotionError, check_motion
+from torquelimits.ingest.amass import read_amass
+from torquelimits.ingest.bvh import read_bvh
+from torquelimits.core.motion import Motion, MotionError, check_motion
 
 CLIP_SUFFIXES = {"bvh": (".bvh",), "amass": (".npz",)}
 MANIFEST_COLUMNS = ["clip_id", "path", "sha256", "frames", "frame_rate", "duration", "subject", "shard"]
@@ -26,7 +26,7 @@ MANIFEST_COLUMNS = ["clip_id", "path", "sha256", "frames", "frame_rate", "durati
 
 def read_clip(path: str | Path, corpus: dict[str, Any], clip_id: str | None = None,
               subject: str | None = None) -> Motion:
-    """Read one clip of a corpus and check it (:func:`~torquelimits.motion.check_motion`).
+    """Read one clip of a corpus and check it (:func:`~torquelimits.core.motion.check_motion`).
 
     Raises
     ------

@@ -24,8 +24,8 @@ import numpy as np
 import pandas as pd
 from scipy.spatial.transform import Rotation
 
-from torquelimits.kinematics import quaternion_conjugate, quaternion_multiply
-from torquelimits.motion import Motion, MotionError, Skeleton
+from torquelimits.core.rotations import quaternion_conjugate, quaternion_multiply
+from torquelimits.core.motion import Motion, MotionError, Skeleton
 
 #: World rotations taking a file's up axis onto +Z (Y-up: +90° about X maps y -> z).
 UP_AXIS_TO_Z = {
@@ -219,7 +219,7 @@ def read_bvh(
     clip_id: str | None = None,
     subject: str | None = None,
 ) -> Motion:
-    """Read a BVH file into a :class:`~torquelimits.motion.Motion` (Z up, metres).
+    """Read a BVH file into a :class:`~torquelimits.core.motion.Motion` (Z up, metres).
 
     Parameters
     ----------

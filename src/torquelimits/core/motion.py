@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from torquelimits.kinematics import quaternion_to_matrix
+from torquelimits.core.rotations import quaternion_to_matrix
 
 
 class MotionError(ValueError):

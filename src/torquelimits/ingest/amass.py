@@ -19,10 +19,10 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from torquelimits.motion import Motion, MotionError, Skeleton
+from torquelimits.core.motion import Motion, MotionError, Skeleton
+from torquelimits.ingest.smpl_model import SMPLModelError, load_smpl_model
 
 #: Pose columns of the full ``poses`` array per model family: (family, joints).
-POSE_LAYOUTS = {72: ("smpl", 24), 156: ("smplh", 52), 165: ("smplx", 55)}
 #: Stage-ii keys, in the order they stack into the full pose vector.
 STAGE_II_KEYS = ("root_orient", "pose_body", "pose_jaw", "pose_eye", "pose_hand")
 _TEMPLATE_TO_Z_UP = Rotation.from_euler("x", 90, degrees=True).as_matrix()
@@ -90,7 +90,7 @@ def read_amass(
     path : the clip's ``.npz`` (keys ``poses`` or the stage-ii keys, ``trans``, ``betas``,
         ``mocap_framerate`` or ``mocap_frame_rate``)
     body_model_path : SMPL-family model file (``.npz``, or ``.pkl`` read with the restricted
-        unpickler of :mod:`torquelimits.smpl_body`)
+        unpickler of :mod:`torquelimits.body.smpl`)
     frame_rate : float, optional, overrides the clip's rate (Hz)
     clip_id, subject : str, optional; default to the file stem and its parent folder name
     """
@@ -105,7 +105,12 @@ def read_amass(
             raise AMASSError(f"{path}: missing key 'mocap_framerate' (or 'mocap_frame_rate')")
         frame_rate = float(np.asarray(clip[key]))
 
-    model = load_body_model(Path(body_model_path))
+    try:
+        model = load_smpl_model(body_model_path)
+    except SMPLModelError as error:
+        raise AMASSError(f"{path}: body model: {error}") from None
+    if "kintree_table" not in model:
+        raise AMASSError(f"{path}: body model {body_model_path} lacks key 'kintree_table'")
     parents = np.asarray(model["kintree_table"])[0].astype(np.int64)
     parents[0] = -1
     n_joints = len(parents)
@@ -155,16 +160,3 @@ def _leaf_tips(model: dict[str, np.ndarray], joints: np.ndarray, parents: np.nda
         if len(own):
             tips[j] = own[np.linalg.norm(own - joints[j], axis=1).argmax()] - joints[j]
     return tips
-
-
-def load_body_model(path: Path) -> dict[str, np.ndarray]:
-    """Arrays of an SMPL-family model file (``.npz``; ``.pkl`` via the restricted unpickler)."""
-    if path.suffix == ".pkl":
-        from torquelimits.smpl_body import load_smpl_model  # restricted unpickler, no chumpy
-
-        return dict(load_smpl_model(path))
-    model = _load_npz(path)
-    for key in ("v_template", "shapedirs", "J_regressor", "kintree_table"):
-        if key not in model:
-            raise AMASSError(f"{path}: body model lacks key {key!r}")
-    return model

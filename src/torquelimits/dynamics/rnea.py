@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from torquelimits.kinematics import Kinematics
+from torquelimits.dynamics.kinematics import Kinematics
 
 #: Default gravity vector in the world frame (Z up), m/s^2.
 DEFAULT_GRAVITY = (0.0, 0.0, -9.81)

@@ -1,4 +1,4 @@
-"""Snakemake script: one rigid-body model per subject of a corpus (torquelimits.subject_bodies).
+"""Snakemake script: one rigid-body model per subject of a corpus (torquelimits.body.subjects).
 
 Inputs: ``snakemake.input.manifest``. Params: ``corpus`` (the corpus config entry) and ``body``
 (density, cache_dir, anny_data_dir, optional voxel_size). Outputs: ``table`` (Parquet) and
@@ -10,8 +10,8 @@ from pathlib import Path
 
 import pandas as pd
 
-from torquelimits.body import plot_segments, write_body_table
-from torquelimits.subject_bodies import build_subject_models
+from torquelimits.body.segments import plot_segments, write_body_table
+from torquelimits.body.subjects import build_subject_models
 
 logging.basicConfig(filename=snakemake.log[0], level=logging.INFO, format="%(asctime)s %(message)s")
 models, reports = build_subject_models(pd.read_parquet(snakemake.input.manifest), snakemake.params.corpus,

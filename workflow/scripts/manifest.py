@@ -2,7 +2,7 @@
 
 import logging
 
-from torquelimits.corpus import build_manifest
+from torquelimits.ingest.corpus import build_manifest
 
 logging.basicConfig(filename=snakemake.log[0], level=logging.INFO, format="%(asctime)s %(message)s")
 corpus = snakemake.params.corpus

@@ -2,9 +2,9 @@
 
 BVH corpora (CMU skeleton) get an Anny ``cmu_mb`` body whose phenotype comes from the
 corpus's subjects table (height, mass, gender) or, without a height, from the skeleton's leg
-length (:func:`torquelimits.anny_body.fit_anny_phenotype`). AMASS corpora get the SMPL-family
+length (:func:`torquelimits.body.anny.fit_anny_phenotype`). AMASS corpora get the SMPL-family
 body of the corpus's model file (``corpus["body_model"]``) shaped by the clip's ``betas``, the
-same file and betas from which :func:`torquelimits.amass.read_amass` built the skeleton, so the
+same file and betas from which :func:`torquelimits.ingest.amass.read_amass` built the skeleton, so the
 mesh and skeleton joints coincide.
 
 Decision: each subject's body is fitted to the skeleton of its first clip (by ``clip_id``);
@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from torquelimits.body import (
+from torquelimits.body.segments import (
     CMU_ANNY_SEGMENT_MAP,
     DEFAULT_DENSITY,
     DEFAULT_VOXEL_SIZE,
@@ -31,8 +31,10 @@ from torquelimits.body import (
     BodyModelError,
     build_body_model,
 )
-from torquelimits.corpus import read_clip
-from torquelimits.motion import Skeleton
+from torquelimits.body.smpl import smpl_body_mesh
+from torquelimits.core.motion import MotionError, Skeleton
+from torquelimits.ingest.corpus import read_clip
+from torquelimits.ingest.smpl_model import SMPLModelError, load_smpl_model
 
 #: anny's gender axis: 0 = male, 1 = female.
 GENDER_CODES = {"m": 0.0, "male": 0.0, "f": 1.0, "female": 1.0}
@@ -69,7 +71,7 @@ class SubjectReport:
     body_source : str, the mesh's source (anny phenotype or SMPL file and betas)
     phenotype : dict of anny phenotype values, empty for SMPL bodies
     volume_factor : float, exact mesh volume / voxel volume (see ``segment_mass_properties``)
-    bones : DataFrame, per-bone report of :func:`torquelimits.body.build_body_model`
+    bones : DataFrame, per-bone report of :func:`torquelimits.body.segments.build_body_model`
     mesh : BodyMesh, the rest mesh (for plots)
     """
 
@@ -155,7 +157,7 @@ def _first_clips(manifest: pd.DataFrame) -> dict[str, tuple[str, str]]:
 
 def _anny_body(skeleton: Skeleton, info: SubjectInfo, body_config: Mapping[str, Any], density: float
                ) -> tuple[BodyMesh, dict[str, float]]:
-    from torquelimits.anny_body import anny_body_mesh, fit_anny_phenotype
+    from torquelimits.body.anny import anny_body_mesh, fit_anny_phenotype
 
     anny_data_dir = body_config.get("anny_data_dir")
     phenotype = fit_anny_phenotype(skeleton, height=info.height, mass=info.mass, gender=info.gender,
@@ -164,10 +166,9 @@ def _anny_body(skeleton: Skeleton, info: SubjectInfo, body_config: Mapping[str, 
 
 
 def _smpl_body(skeleton: Skeleton, betas: np.ndarray, model_path: str, clip: str) -> BodyMesh:
-    from torquelimits.smpl_body import load_smpl_model, smpl_body_mesh
 
     model = load_smpl_model(model_path)
-    # As torquelimits.amass.shaped_joints does: AMASS stores 16 betas, models carry 10 or more,
+    # As torquelimits.ingest.amass.shaped_joints does: AMASS stores 16 betas, models carry 10 or more,
     # and only the shared ones shape the skeleton, so only those shape the mesh.
     n_shape = model["shapedirs"].shape[2]
     betas = np.asarray(betas, dtype=float).ravel()[:n_shape]
@@ -183,7 +184,7 @@ def build_subject_model(subject: str, clip_path: str, corpus: Mapping[str, Any],
     Parameters
     ----------
     subject : str
-    clip_path : str, a clip of the subject, read with :func:`torquelimits.corpus.read_clip`
+    clip_path : str, a clip of the subject, read with :func:`torquelimits.ingest.corpus.read_clip`
     corpus : corpus config entry (format, length_unit, up_axis, body_model, ...)
     body_config : the ``body`` config (density kg/m³, cache_dir, anny_data_dir, voxel_size m)
     info : SubjectInfo from the subjects table (BVH corpora only; AMASS bodies come from betas)
@@ -221,7 +222,7 @@ def build_subject_model(subject: str, clip_path: str, corpus: Mapping[str, Any],
                                             subject=subject, voxel_size=voxel_size)
         else:
             raise BodyModelError(f"unknown corpus format {fmt!r}")
-    except Exception as error:  # any failure: say which subject and which file
+    except (BodyModelError, SMPLModelError, MotionError, OSError) as error:  # say which subject and file
         raise BodyModelError(f"subject {subject} ({clip_path}): cannot build the body model: {error}") from error
     report = SubjectReport(subject=subject, clip=clip_path, body_source=mesh.source, phenotype=phenotype,
                            volume_factor=float(bones.attrs["volume_factor"]), bones=bones, mesh=mesh)

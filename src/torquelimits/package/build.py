@@ -33,9 +33,9 @@ from typing import Any, Iterable, Mapping, Sequence
 import numpy as np
 import pandas as pd
 
-from . import joint_coordinates as jc
-from . import limit_grids as lg
-from . import limit_networks as ln
+from torquelimits.limits import coordinates as jc
+from torquelimits.limits import grids as lg
+from torquelimits.limits import networks as ln
 
 PACKAGE_FORMAT = 1
 IDENTITY_EXCLUDED = ("created_at", "git", "versions")
@@ -145,7 +145,7 @@ def fit_limit_models(coords: pd.DataFrame, limits: Mapping[str, Any], package_ve
     Parameters
     ----------
     coords : DataFrame
-        Output of :func:`torquelimits.joint_coordinates.joint_coordinate_table`.
+        Output of :func:`torquelimits.limits.coordinates.joint_coordinate_table`.
     limits : mapping
         Resolved limits config.
     package_version, package_name : str
@@ -301,7 +301,7 @@ def write_package(directory: Path, fitted: Sequence[FittedLimit], coords: pd.Dat
     inputs : mapping
         ``corpus_sha256`` and per-file input hashes.
     row_counts : mapping
-        Filter counts from :func:`torquelimits.joint_coordinates.filter_samples`.
+        Filter counts from :func:`torquelimits.limits.coordinates.filter_samples`.
     hinge_axes : DataFrame
     created_at : str, optional
         ISO time; now (UTC) by default.

@@ -1,19 +1,19 @@
-"""SMPL-family body meshes (SMPL, SMPL-H, SMPL-X) from a user-supplied model file.
+"""SMPL-family model files (SMPL, SMPL-H, SMPL-X), read safely.
 
 ``.npz`` files are read with ``allow_pickle=False``; the original ``.pkl`` files through a
 restricted unpickler that builds only NumPy arrays, SciPy sparse matrices and plain containers,
 and turns legacy chumpy arrays (``chumpy.ch.Ch``) into the NumPy array they hold, without
-importing chumpy. Nothing else can be constructed, so a hostile file cannot run code.
+importing chumpy. Nothing else can be constructed, so a hostile file cannot run code. The
+AMASS reader takes the skeleton from such a file, the body stage the mesh.
 """
 
 from __future__ import annotations
 
 import pickle
+import zipfile
 from pathlib import Path
 
 import numpy as np
-
-from torquelimits.body import BodyMesh, BodyModelError
 
 #: Names of the first 24 SMPL joints (shared by SMPL-H and SMPL-X bodies).
 SMPL_JOINTS = ("pelvis", "left_hip", "right_hip", "spine1", "left_knee", "right_knee", "spine2",
@@ -21,27 +21,10 @@ SMPL_JOINTS = ("pelvis", "left_hip", "right_hip", "spine1", "left_knee", "right_
                "left_collar", "right_collar", "head", "left_shoulder", "right_shoulder",
                "left_elbow", "right_elbow", "left_wrist", "right_wrist", "left_hand", "right_hand")
 
-#: SMPL segments onto the CMU BVH skeleton. CMU bones SMPL lacks (LHipJoint, Neck1, the
-#: zero-length LeftHand chain) carry no mesh; SMPL's hand joint goes to the CMU finger base.
-CMU_SMPL_SEGMENT_MAP: dict[str, tuple[str, ...]] = {
-    "Hips": ("pelvis",), "LHipJoint": (), "RHipJoint": (), "LeftUpLeg": ("left_hip",),
-    "RightUpLeg": ("right_hip",), "LeftLeg": ("left_knee",), "RightLeg": ("right_knee",),
-    "LeftFoot": ("left_ankle",), "RightFoot": ("right_ankle",), "LeftToeBase": ("left_foot",),
-    "RightToeBase": ("right_foot",), "LowerBack": ("spine1",), "Spine": ("spine2",),
-    "Spine1": ("spine3",), "Neck": ("neck",), "Neck1": (), "Head": ("head",),
-    "LeftShoulder": ("left_collar",), "RightShoulder": ("right_collar",),
-    "LeftArm": ("left_shoulder",), "RightArm": ("right_shoulder",),
-    "LeftForeArm": ("left_elbow",), "RightForeArm": ("right_elbow",),
-    "LeftHand": ("left_wrist",), "RightHand": ("right_wrist",),
-    "LeftFingerBase": ("left_hand",), "RightFingerBase": ("right_hand",),
-    "LeftHandIndex1": (), "RightHandIndex1": (), "LFingers": (), "RFingers": (), "LThumb": (),
-    "RThumb": (),
-}
-
 _REQUIRED = ("v_template", "shapedirs", "J_regressor", "weights", "f")
 
 
-class SMPLModelError(BodyModelError):
+class SMPLModelError(ValueError):
     """An SMPL-family model file that cannot be used; the message names the file."""
 
 
@@ -117,7 +100,7 @@ def load_smpl_model(path: str | Path) -> dict[str, np.ndarray]:
             model["kintree_table"] = np.asarray(_to_array(raw["kintree_table"])).astype(np.int64)
     except KeyError as error:
         raise SMPLModelError(f"{path}: missing array {error}") from None
-    except Exception as error:
+    except (OSError, ValueError, EOFError, pickle.UnpicklingError, zipfile.BadZipFile) as error:
         raise SMPLModelError(f"{path}: cannot read SMPL model ({error})") from None
     v, k = model["v_template"].shape[0], model["J_regressor"].shape[0]
     if (model["v_template"].shape != (v, 3) or model["shapedirs"].shape[:2] != (v, 3)
@@ -128,52 +111,3 @@ def load_smpl_model(path: str | Path) -> dict[str, np.ndarray]:
         raise SMPLModelError(f"{path}: {k} joints, an SMPL body needs at least {len(SMPL_JOINTS)}")
     model["f"] = model["f"].astype(np.int64)
     return model
-
-
-def smpl_body_mesh(model: dict[str, np.ndarray], betas: np.ndarray, source: str = "smpl",
-                   segment_names: tuple[str, ...] | None = None) -> BodyMesh:
-    """Shaped SMPL rest mesh, converted from SMPL's Y up to Z up, as a :class:`BodyMesh`.
-
-    Joints come from ``J_regressor`` applied to the shaped template. Without ``segment_names``,
-    extra joints beyond the 24 of SMPL (SMPL-H/X hands, jaw, eyes) have their skinning weight
-    added to the nearest SMPL ancestor by index order (hand joints to the wrist, face joints to
-    the head) and the segments are called :data:`SMPL_JOINTS`. With ``segment_names`` (one per
-    joint of the file, e.g. the names of the skeleton that :func:`torquelimits.amass.read_amass`
-    builds from the same file) every joint keeps its own segment.
-
-    Parameters
-    ----------
-    model : dict from :func:`load_smpl_model`
-    betas : (S',) float, S' <= number of shape components in the file
-    source : str, named in messages
-    segment_names : optional tuple of K str, K = joints of the file
-    """
-    betas = np.asarray(betas, dtype=float).ravel()
-    n_shape = model["shapedirs"].shape[2]
-    if betas.size > n_shape:
-        raise SMPLModelError(f"{source}: {betas.size} betas but the model has {n_shape} shape components")
-    shaped = model["v_template"] + model["shapedirs"][:, :, :betas.size] @ betas
-    joints = model["J_regressor"] @ shaped
-    weights = np.asarray(model["weights"], dtype=float)
-    k = weights.shape[1]
-    names = SMPL_JOINTS
-    if segment_names is not None:
-        if len(segment_names) != k:
-            raise SMPLModelError(f"{source}: {len(segment_names)} segment names for {k} joints")
-        names = tuple(segment_names)
-    elif k > len(SMPL_JOINTS):
-        parents = model.get("kintree_table")
-        if parents is None:
-            raise SMPLModelError(f"{source}: {k} joints but no kintree_table to merge the extra ones")
-        parents = parents[0]
-        merged = weights[:, :len(SMPL_JOINTS)].copy()
-        for j in range(len(SMPL_JOINTS), k):
-            a = j
-            while a >= len(SMPL_JOINTS):
-                a = int(parents[a])
-            merged[:, a] += weights[:, j]
-        weights = merged
-        joints = joints[:len(SMPL_JOINTS)]
-    y_to_z = np.array([[1.0, 0, 0], [0, 0, -1.0], [0, 1.0, 0]])
-    return BodyMesh(vertices=shaped @ y_to_z.T, faces=model["f"], weights=weights,
-                    segment_names=names, joints=joints @ y_to_z.T, source=source)

@@ -22,8 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
-from torquelimits.body import DEFAULT_DENSITY, BodyMesh, BodyModelError
-from torquelimits.motion import Skeleton
+from torquelimits.body.segments import DEFAULT_DENSITY, BodyMesh, BodyModelError
+from torquelimits.core.motion import Skeleton
 
 #: Default phenotype: a young adult of average build, gender-neutral.
 DEFAULT_PHENOTYPE: dict[str, float] = dict(gender=0.5, age=2 / 3, muscle=0.5, weight=0.5,

@@ -2,15 +2,15 @@
 
 This module only ties the pieces together, in the order of the paper's Section 4:
 
-1. :func:`~torquelimits.kinematics.joint_kinematics`: zero-phase low-pass, SO(3) differences;
+1. :func:`~torquelimits.dynamics.kinematics.joint_kinematics`: zero-phase low-pass, SO(3) differences;
 2. contact candidates of the body model moved by forward kinematics, the clip's ground
-   plane (:func:`~torquelimits.contacts.estimate_ground`) and the contact flags
-   (:func:`~torquelimits.contacts.detect_contacts`);
-3. :func:`~torquelimits.rnea.rnea` without contacts: the root wrench ``M[0:6,:] q̈ + C[0:6]``
+   plane (:func:`~torquelimits.dynamics.contacts.estimate_ground`) and the contact flags
+   (:func:`~torquelimits.dynamics.contacts.detect_contacts`);
+3. :func:`~torquelimits.dynamics.rnea.rnea` without contacts: the root wrench ``M[0:6,:] q̈ + C[0:6]``
    that the ground must supply;
-4. :func:`~torquelimits.contact_qp.solve_contact_forces`: friction-pyramid forces per frame;
+4. :func:`~torquelimits.dynamics.contact_qp.solve_contact_forces`: friction-pyramid forces per frame;
 5. the joint torques with those forces applied, ``Q = (M q̈ + C) − Jᵀ f``
-   (:func:`~torquelimits.rnea.external_generalized_forces` gives ``Jᵀ f``), and the root
+   (:func:`~torquelimits.dynamics.rnea.external_generalized_forces` gives ``Jᵀ f``), and the root
    residual the contacts could not supply.
 """
 
@@ -26,13 +26,14 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from torquelimits.body import BodyModel
-from torquelimits.contact_qp import DEFAULT_FORCE_TOL, DEFAULT_INFEASIBLE_RTOL, solve_contact_forces
-from torquelimits.contacts import (DEFAULT_GROUND_PERCENTILE, DEFAULT_HEIGHT_TOL, DEFAULT_SPEED_TOL, GroundPlane,
+from torquelimits.body.segments import BodyModel
+from torquelimits.dynamics.contact_qp import DEFAULT_FORCE_TOL, DEFAULT_INFEASIBLE_RTOL, solve_contact_forces
+from torquelimits.dynamics.contacts import (DEFAULT_GROUND_PERCENTILE, DEFAULT_HEIGHT_TOL, DEFAULT_SPEED_TOL, GroundPlane,
                                    detect_contacts, estimate_ground)
-from torquelimits.kinematics import DEFAULT_CUTOFF_HZ, DEFAULT_FILTER_ORDER, Kinematics, joint_kinematics, quaternion_log
-from torquelimits.motion import Motion, MotionError, forward_kinematics
-from torquelimits.rnea import external_generalized_forces, rnea
+from torquelimits.core.rotations import quaternion_log
+from torquelimits.dynamics.kinematics import DEFAULT_CUTOFF_HZ, DEFAULT_FILTER_ORDER, Kinematics, joint_kinematics
+from torquelimits.core.motion import Motion, MotionError, forward_kinematics
+from torquelimits.dynamics.rnea import external_generalized_forces, rnea
 
 #: Frames of one subject that RNEA and the QP take at once: large enough that per-call
 #: overheads vanish (720-frame clips one by one ran the stage at 60 % of the speed of
@@ -347,7 +348,7 @@ def process_shard(manifest: pd.DataFrame, corpus: dict[str, Any], bodies: dict[s
     summaries : one row per processed clip (:func:`clip_summary`)
     rejected : clip_id, path, reason
     """
-    from torquelimits.corpus import read_clip
+    from torquelimits.ingest.corpus import read_clip
 
     summaries, rejected = [], []
     writer = None

@@ -2,7 +2,7 @@
 
 import logging
 
-from torquelimits.demo_corpus import write_demo_corpus
+from torquelimits.demo.corpus import write_demo_corpus
 
 logging.basicConfig(filename=snakemake.log[0], level=logging.INFO, format="%(asctime)s %(message)s")
 demo = snakemake.params.demo

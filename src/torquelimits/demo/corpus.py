@@ -31,7 +31,7 @@ Writing follows CMU: Y up, 1 unit = 0.056444 m, ``Zrotation Yrotation Xrotation`
 a T reference pose as frame 0 (root at frame 1's position), so the same corpus config as the
 real CMU data reads it: ``read_bvh(p, length_unit=0.056444, up_axis="y",
 drop_first_frame="auto")``. Internally (Z up, metres) the CMU axes map through
-:data:`torquelimits.bvh.UP_AXIS_TO_Z` to: left = +X, forward = -Y, up = +Z.
+:data:`torquelimits.ingest.bvh.UP_AXIS_TO_Z` to: left = +X, forward = -Y, up = +Z.
 
 Feet that do not slide
 ----------------------
@@ -66,8 +66,8 @@ import numpy as np
 import pandas as pd
 from scipy.spatial.transform import Rotation
 
-from torquelimits.bvh import write_bvh
-from torquelimits.motion import Motion, Skeleton, forward_kinematics, identity_rotations
+from torquelimits.ingest.bvh import write_bvh
+from torquelimits.core.motion import Motion, Skeleton, forward_kinematics, identity_rotations
 
 #: Internal (Z-up) directions of CMU's anatomical axes (left = +X, up = +Y, forward = +Z in the
 #: file) after the reader's +90° turn about X.

@@ -2,7 +2,7 @@
 
 Pipeline: fill the closed mesh with voxels, give each voxel the segment of the dominant skinning
 weight of its nearest skin vertex, integrate mass properties per segment at a uniform density
-(:func:`torquelimits.mass_properties.voxel_mass_properties`), map the mesh segments onto the
+(:func:`torquelimits.body.mass_properties.voxel_mass_properties`), map the mesh segments onto the
 skeleton's bones through an explicit map, and carry each segment into its skeleton segment frame
 (rotation plus a volume-preserving stretch along the bone, see :func:`build_body_model`). Units
 SI; frames as in ``docs/conventions.md``.
@@ -17,14 +17,14 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from torquelimits.mass_properties import (
+from torquelimits.body.mass_properties import (
     MassProperties,
     check_closed,
     combine,
     linear_transform,
     voxel_mass_properties,
 )
-from torquelimits.motion import Skeleton, rest_pose
+from torquelimits.core.motion import Skeleton, rest_pose
 
 #: Default tissue density, kg/m³ (the paper's value, config key ``density``).
 DEFAULT_DENSITY = 985.0
@@ -162,7 +162,7 @@ def segment_mass_properties(mesh: BodyMesh, density: float = DEFAULT_DENSITY,
     The body's interior is partitioned, not its surface: each voxel of the filled mesh goes to
     the segment with the largest skinning weight at its nearest skin vertex, and the segments
     are scaled together to the exact mesh volume (see
-    :func:`~torquelimits.mass_properties.voxel_mass_properties` for what this costs in accuracy).
+    :func:`~torquelimits.body.mass_properties.voxel_mass_properties` for what this costs in accuracy).
 
     Parameters
     ----------

@@ -4,8 +4,8 @@ import logging
 
 import pandas as pd
 
-from torquelimits.body import read_body_table
-from torquelimits.inverse_dynamics import DynamicsSettings, process_shard
+from torquelimits.body.segments import read_body_table
+from torquelimits.dynamics.shard import DynamicsSettings, process_shard
 
 logging.basicConfig(filename=snakemake.log[0], level=logging.INFO, format="%(asctime)s %(message)s")
 shard = int(snakemake.wildcards.shard)

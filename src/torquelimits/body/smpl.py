@@ -1,0 +1,77 @@
+"""SMPL-family body meshes (SMPL, SMPL-H, SMPL-X) from a user-supplied model file.
+
+The file is read by :func:`torquelimits.ingest.smpl_model.load_smpl_model`.
+"""
+
+from __future__ import annotations
+
+
+import numpy as np
+
+from torquelimits.body.segments import BodyMesh
+from torquelimits.ingest.smpl_model import SMPL_JOINTS, SMPLModelError
+
+#: SMPL segments onto the CMU BVH skeleton. CMU bones SMPL lacks (LHipJoint, Neck1, the
+#: zero-length LeftHand chain) carry no mesh; SMPL's hand joint goes to the CMU finger base.
+CMU_SMPL_SEGMENT_MAP: dict[str, tuple[str, ...]] = {
+    "Hips": ("pelvis",), "LHipJoint": (), "RHipJoint": (), "LeftUpLeg": ("left_hip",),
+    "RightUpLeg": ("right_hip",), "LeftLeg": ("left_knee",), "RightLeg": ("right_knee",),
+    "LeftFoot": ("left_ankle",), "RightFoot": ("right_ankle",), "LeftToeBase": ("left_foot",),
+    "RightToeBase": ("right_foot",), "LowerBack": ("spine1",), "Spine": ("spine2",),
+    "Spine1": ("spine3",), "Neck": ("neck",), "Neck1": (), "Head": ("head",),
+    "LeftShoulder": ("left_collar",), "RightShoulder": ("right_collar",),
+    "LeftArm": ("left_shoulder",), "RightArm": ("right_shoulder",),
+    "LeftForeArm": ("left_elbow",), "RightForeArm": ("right_elbow",),
+    "LeftHand": ("left_wrist",), "RightHand": ("right_wrist",),
+    "LeftFingerBase": ("left_hand",), "RightFingerBase": ("right_hand",),
+    "LeftHandIndex1": (), "RightHandIndex1": (), "LFingers": (), "RFingers": (), "LThumb": (),
+    "RThumb": (),
+}
+
+def smpl_body_mesh(model: dict[str, np.ndarray], betas: np.ndarray, source: str = "smpl",
+                   segment_names: tuple[str, ...] | None = None) -> BodyMesh:
+    """Shaped SMPL rest mesh, converted from SMPL's Y up to Z up, as a :class:`BodyMesh`.
+
+    Joints come from ``J_regressor`` applied to the shaped template. Without ``segment_names``,
+    extra joints beyond the 24 of SMPL (SMPL-H/X hands, jaw, eyes) have their skinning weight
+    added to the nearest SMPL ancestor by index order (hand joints to the wrist, face joints to
+    the head) and the segments are called :data:`SMPL_JOINTS`. With ``segment_names`` (one per
+    joint of the file, e.g. the names of the skeleton that :func:`torquelimits.ingest.amass.read_amass`
+    builds from the same file) every joint keeps its own segment.
+
+    Parameters
+    ----------
+    model : dict from :func:`load_smpl_model`
+    betas : (S',) float, S' <= number of shape components in the file
+    source : str, named in messages
+    segment_names : optional tuple of K str, K = joints of the file
+    """
+    betas = np.asarray(betas, dtype=float).ravel()
+    n_shape = model["shapedirs"].shape[2]
+    if betas.size > n_shape:
+        raise SMPLModelError(f"{source}: {betas.size} betas but the model has {n_shape} shape components")
+    shaped = model["v_template"] + model["shapedirs"][:, :, :betas.size] @ betas
+    joints = model["J_regressor"] @ shaped
+    weights = np.asarray(model["weights"], dtype=float)
+    k = weights.shape[1]
+    names = SMPL_JOINTS
+    if segment_names is not None:
+        if len(segment_names) != k:
+            raise SMPLModelError(f"{source}: {len(segment_names)} segment names for {k} joints")
+        names = tuple(segment_names)
+    elif k > len(SMPL_JOINTS):
+        parents = model.get("kintree_table")
+        if parents is None:
+            raise SMPLModelError(f"{source}: {k} joints but no kintree_table to merge the extra ones")
+        parents = parents[0]
+        merged = weights[:, :len(SMPL_JOINTS)].copy()
+        for j in range(len(SMPL_JOINTS), k):
+            a = j
+            while a >= len(SMPL_JOINTS):
+                a = int(parents[a])
+            merged[:, a] += weights[:, j]
+        weights = merged
+        joints = joints[:len(SMPL_JOINTS)]
+    y_to_z = np.array([[1.0, 0, 0], [0, 0, -1.0], [0, 1.0, 0]])
+    return BodyMesh(vertices=shaped @ y_to_z.T, faces=model["f"], weights=weights,
+                    segment_names=names, joints=joints @ y_to_z.T, source=source)

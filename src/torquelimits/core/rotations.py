@@ -1,0 +1,133 @@
+"""Unit-quaternion algebra, scalar-last (x, y, z, w), vectorised over any leading axes.
+
+Two layouts: the public ``quaternion_*`` functions take ``(..., 4)`` arrays; the ``*_cf``
+("component-first") kernels take ``q[0..3]`` = x, y, z, w with any trailing shape, which the
+hot paths of the dynamics stage use with time as the last, contiguous axis.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+# The ``*_cf`` functions take component-first arrays, ``q[0..3]`` = x, y, z, w, each of
+# any shape; the hot paths keep time as the last, contiguous axis, which makes every elementwise
+# operation a contiguous sweep (several times faster than strided (..., 4) access).
+
+
+def multiply_cf(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    ax, ay, az, aw = a
+    bx, by, bz, bw = b
+    return np.stack(
+        [
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+            aw * bw - ax * bx - ay * by - az * bz,
+        ]
+    )
+
+
+def conjugate_cf(q: np.ndarray) -> np.ndarray:
+    return np.concatenate([-q[:3], q[3:]])
+
+
+def log_cf(q: np.ndarray) -> np.ndarray:
+    sin_half = np.sqrt(q[0] ** 2 + q[1] ** 2 + q[2] ** 2)
+    # angle / sin(angle/2), signed like w so that q and -q give the same (minimal) vector;
+    # arctan2(s, |w|) / s keeps full relative precision down to s -> 0 (no series needed), and
+    # at s == 0 the vector part is zero anyway.
+    factor = np.copysign(2.0 * np.arctan2(sin_half, np.abs(q[3])) / np.maximum(sin_half, 1e-300), q[3])
+    return q[:3] * factor
+
+
+def exp_cf(v: np.ndarray) -> np.ndarray:
+    angle_sq = v[0] ** 2 + v[1] ** 2 + v[2] ** 2
+    if angle_sq.size and angle_sq.max() < 0.01:
+        # All angles below 0.1 rad (the chart corrections): Taylor series in h^2 = (angle/2)^2,
+        # truncation below 1e-17 relative, several times cheaper than sin and cos.
+        h2 = 0.25 * angle_sq
+        sinc = 0.5 * (1.0 - h2 / 6.0 * (1.0 - h2 / 20.0 * (1.0 - h2 / 42.0 * (1.0 - h2 / 72.0))))
+        cos_half = 1.0 - h2 / 2.0 * (1.0 - h2 / 12.0 * (1.0 - h2 / 30.0 * (1.0 - h2 / 56.0)))
+        return np.concatenate([v * sinc, cos_half[None]])
+    angle = np.sqrt(angle_sq)
+    # sin(angle/2)/angle has no cancellation for small angles; the floor only guards angle == 0,
+    # where v is zero.
+    sinc = np.sin(0.5 * angle) / np.maximum(angle, 1e-300)
+    return np.concatenate([v * sinc, np.cos(0.5 * angle)[None]])
+
+
+def sign_continuous_cf(q: np.ndarray) -> np.ndarray:
+    """Sign continuity along the last axis of a component-first (4, ..., T) array."""
+    flips = np.einsum("c...t,c...t->...t", q[..., 1:], q[..., :-1]) < 0.0
+    parity = np.cumsum(flips, axis=-1) % 2
+    sign = np.ones(q.shape[1:])
+    sign[..., 1:] -= 2.0 * parity
+    return q * sign
+
+
+def quaternion_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton product ``a * b`` of scalar-last quaternions, broadcast over leading axes.
+
+    Parameters
+    ----------
+    a, b : (..., 4) float, (x, y, z, w)
+
+    Returns
+    -------
+    (..., 4) float; rotating by the result equals rotating by ``b`` then by ``a``.
+    """
+    a, b = np.broadcast_arrays(np.asarray(a, dtype=float), np.asarray(b, dtype=float))
+    return np.moveaxis(multiply_cf(np.moveaxis(a, -1, 0), np.moveaxis(b, -1, 0)), 0, -1)
+
+
+def quaternion_conjugate(q: np.ndarray) -> np.ndarray:
+    """Conjugate (= inverse for unit quaternions), (..., 4) -> (..., 4), (x, y, z, w)."""
+    q = np.asarray(q, dtype=float)
+    return np.concatenate([-q[..., :3], q[..., 3:]], axis=-1)
+
+
+def quaternion_log(q: np.ndarray) -> np.ndarray:
+    """Rotation vector (axis times angle, angle in [0, pi]) of unit quaternions.
+
+    The sign of ``q`` is ignored (``q`` and ``-q`` are the same rotation), so the result is the
+    minimal rotation vector; a series keeps it exact near the identity.
+
+    Parameters
+    ----------
+    q : (..., 4) float, (x, y, z, w), unit norm
+
+    Returns
+    -------
+    (..., 3) float, rad
+    """
+    return np.moveaxis(log_cf(np.moveaxis(np.asarray(q, dtype=float), -1, 0)), 0, -1)
+
+
+def quaternion_exp(rotation_vector: np.ndarray) -> np.ndarray:
+    """Unit quaternion (x, y, z, w) of rotation vectors, (..., 3) rad -> (..., 4)."""
+    return np.moveaxis(exp_cf(np.moveaxis(np.asarray(rotation_vector, dtype=float), -1, 0)), 0, -1)
+
+
+def quaternion_to_matrix(q: np.ndarray) -> np.ndarray:
+    """Rotation matrices of unit quaternions, (..., 4) (x, y, z, w) -> (..., 3, 3).
+
+    Written out rather than through ``scipy.spatial.transform.Rotation`` because it sits in the
+    dynamics hot loop, where building Rotation objects costs more than the arithmetic.
+    """
+    q = np.asarray(q, dtype=float)
+    x, y, z, w = np.moveaxis(q, -1, 0)
+    xx, yy, zz = x * x, y * y, z * z
+    xy, xz, yz = x * y, x * z, y * z
+    wx, wy, wz = w * x, w * y, w * z
+    out = np.empty(q.shape[:-1] + (3, 3))
+    out[..., 0, 0] = 1.0 - 2.0 * (yy + zz)
+    out[..., 0, 1] = 2.0 * (xy - wz)
+    out[..., 0, 2] = 2.0 * (xz + wy)
+    out[..., 1, 0] = 2.0 * (xy + wz)
+    out[..., 1, 1] = 1.0 - 2.0 * (xx + zz)
+    out[..., 1, 2] = 2.0 * (yz - wx)
+    out[..., 2, 0] = 2.0 * (xz - wy)
+    out[..., 2, 1] = 2.0 * (yz + wx)
+    out[..., 2, 2] = 1.0 - 2.0 * (xx + yy)
+    return out
