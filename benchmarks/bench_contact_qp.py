@@ -33,12 +33,12 @@ from scipy.optimize import nnls
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "src"))
 
-from torquelimits.dynamics.contact_qp import (  # noqa: E402
+from torquelimits.dynamics.qp import (  # noqa: E402
     DEFAULT_EPS,
     DEFAULT_FORCE_TOL,
     DEFAULT_INFEASIBLE_RTOL,
-    _solve_contact_forces,
-    _solve_group,
+    solve_contact_forces,
+    solve_group,
     mapped_qp_function,
 )
 from torquelimits.dynamics.contacts import contact_jacobian, pyramid_basis  # noqa: E402
@@ -114,13 +114,13 @@ def compare_formulations(args, basis, baseline) -> None:
         common = (1.0, 4, DEFAULT_EPS, "daqp", None, args.batch, args.threads,
                   DEFAULT_FORCE_TOL, DEFAULT_INFEASIBLE_RTOL)
         calls = {
-            "QP reduced": lambda: _solve_group(jacobian, wrench, n_contacts, basis, DEFAULT_EPS,
+            "QP reduced": lambda: solve_group(jacobian, wrench, n_contacts, basis, DEFAULT_EPS,
                                                "daqp", None, args.batch, args.threads, "reduced"),
-            "QP general": lambda: _solve_group(jacobian, wrench, n_contacts, basis, DEFAULT_EPS,
+            "QP general": lambda: solve_group(jacobian, wrench, n_contacts, basis, DEFAULT_EPS,
                                                "daqp", None, args.batch, args.threads, "general"),
-            "solve reduced": lambda: _solve_contact_forces(wrench, points, root, active, *common,
+            "solve reduced": lambda: solve_contact_forces(wrench, points, root, active, *common,
                                                            formulation="reduced"),
-            "solve general": lambda: _solve_contact_forces(wrench, points, root, active, *common,
+            "solve general": lambda: solve_contact_forces(wrench, points, root, active, *common,
                                                            formulation="general"),
         }
         if baseline is not None:
@@ -178,17 +178,17 @@ def main() -> None:
             slow = name.startswith("osqp-tight") or name.startswith("osqp-1e-6")
             frames = min(args.frames, args.slow_frames if slow else args.frames)
             # Build (and cache) the mapped Functions outside the timed region.
-            _solve_group(jacobian[:1], wrench[:1], n_contacts, basis, DEFAULT_EPS, solver,
+            solve_group(jacobian[:1], wrench[:1], n_contacts, basis, DEFAULT_EPS, solver,
                          options, args.batch, args.threads, formulation)
             mapped_qp_function(n_contacts, basis, DEFAULT_EPS, solver, options,
                                min(args.batch, 1 << int(np.ceil(np.log2(frames)))), args.threads,
                                formulation)
             start = time.perf_counter()
-            _solve_group(jacobian[:frames], wrench[:frames], n_contacts, basis, DEFAULT_EPS,
+            solve_group(jacobian[:frames], wrench[:frames], n_contacts, basis, DEFAULT_EPS,
                          solver, options, args.batch, args.threads, formulation)
             qp_time = (time.perf_counter() - start) / frames
             start = time.perf_counter()
-            solution = _solve_contact_forces(
+            solution = solve_contact_forces(
                 wrench[:frames], points[:frames], root[:frames], active[:frames], 1.0, 4,
                 DEFAULT_EPS, solver, options, args.batch, args.threads, DEFAULT_FORCE_TOL,
                 DEFAULT_INFEASIBLE_RTOL, formulation=formulation,
@@ -197,7 +197,7 @@ def main() -> None:
             m = min(frames, args.accuracy_frames)
             # Accuracy of the raw solver output where the module accepted it would hide
             # failures, so errors are taken over all frames, NaN (rejected) excluded.
-            raw_lam, _, _ = _solve_group(jacobian[:m], wrench[:m], n_contacts, basis,
+            raw_lam, _, _ = solve_group(jacobian[:m], wrench[:m], n_contacts, basis,
                                          DEFAULT_EPS, solver, options, args.batch, args.threads,
                                          formulation)
             residual = wrench[:m] - np.einsum("tij,tj->ti", jacobian[:m], np.maximum(raw_lam, 0))
@@ -221,10 +221,10 @@ def main() -> None:
     for t in range(len(wrench)):
         single(jacobian[t], wrench[t])
     naive = (time.perf_counter() - start) / len(wrench)
-    _solve_group(jacobian, wrench, n_contacts, basis, DEFAULT_EPS, "daqp", None,
+    solve_group(jacobian, wrench, n_contacts, basis, DEFAULT_EPS, "daqp", None,
                  args.batch, args.threads)  # build outside the timing
     start = time.perf_counter()
-    _solve_group(jacobian, wrench, n_contacts, basis, DEFAULT_EPS, "daqp", None,
+    solve_group(jacobian, wrench, n_contacts, basis, DEFAULT_EPS, "daqp", None,
                  args.batch, args.threads)
     mapped = (time.perf_counter() - start) / len(wrench)
     print(f"naive per-frame calls (osqp default, 4 contacts, {len(wrench)} frames): "

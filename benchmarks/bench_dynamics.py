@@ -32,7 +32,7 @@ import pandas as pd
 
 from torquelimits.body.anny import anny_body_mesh, fit_anny_phenotype
 from torquelimits.body.segments import CMU_ANNY_SEGMENT_MAP, build_body_model, read_body_table, write_body_table
-from torquelimits.dynamics.contact_qp import DEFAULT_EPS, DEFAULT_SOLVER_OPTIONS, _solve_group, mapped_qp_function
+from torquelimits.dynamics.qp import DEFAULT_EPS, DEFAULT_SOLVER_OPTIONS, solve_group, mapped_qp_function
 from torquelimits.dynamics.contacts import contact_jacobian, pyramid_basis
 from torquelimits.ingest.corpus import read_clip
 from torquelimits.demo.corpus import write_demo_corpus
@@ -158,9 +158,9 @@ def qp_slice(manifest: pd.DataFrame, body_path: Path, n_slice: int = 400) -> Non
     for t in range(n):
         single(jacobian[t], wrench[t])
     naive = (time.perf_counter() - start) / n
-    _solve_group(jacobian, wrench, 4, basis, DEFAULT_EPS, "daqp", None, 1024, 2)  # build outside the timing
+    solve_group(jacobian, wrench, 4, basis, DEFAULT_EPS, "daqp", None, 1024, 2)  # build outside the timing
     start = time.perf_counter()
-    _solve_group(jacobian, wrench, 4, basis, DEFAULT_EPS, "daqp", None, 1024, 2)
+    solve_group(jacobian, wrench, 4, basis, DEFAULT_EPS, "daqp", None, 1024, 2)
     mapped = (time.perf_counter() - start) / n
     print(f"  naive (one Python call per frame, OSQP defaults) {naive * 1e6:.1f} µs/frame; mapped daqp "
           f"{mapped * 1e6:.1f} µs/frame; ratio {naive / mapped:.1f}x")
@@ -168,7 +168,7 @@ def qp_slice(manifest: pd.DataFrame, body_path: Path, n_slice: int = 400) -> Non
     settings = {f"{name} (module default)": (name, None) for name in DEFAULT_SOLVER_OPTIONS}
     settings["osqp (its own defaults)"] = ("osqp", {"osqp": {}})
     for label, (solver, options) in settings.items():
-        lam, _, _ = _solve_group(jacobian, wrench, 4, basis, DEFAULT_EPS, solver, options, 1024, 2)
+        lam, _, _ = solve_group(jacobian, wrench, 4, basis, DEFAULT_EPS, solver, options, 1024, 2)
         lam = np.maximum(lam, 0.0)
         residual = wrench - np.einsum("tij,tj->ti", jacobian, lam)
         objective = (residual ** 2).sum(1) + DEFAULT_EPS * (lam ** 2).sum(1)

@@ -13,7 +13,7 @@ import pandas as pd
 import pytest
 
 from torquelimits.limits import networks as ln
-from torquelimits.package import build as mp
+from torquelimits.package import publish as mp
 
 SCRIPT = Path(__file__).resolve().parents[1] / "workflow" / "scripts" / "build_limits.py"
 JOINTS = {"knee": {"kind": "hinge", "sides": {"left": "LeftLeg", "right": "RightLeg"}},

@@ -18,7 +18,8 @@ import pytest
 import yaml
 
 from torquelimits.limits.coordinates import parse_joint_config
-from torquelimits.package.build import resolve_limits_config, verify_package
+from torquelimits.limits.fit import resolve_limits_config
+from torquelimits.package.publish import verify_package
 
 REPO = Path(__file__).resolve().parents[1]
 SNAKEMAKE = [sys.executable, "-m", "snakemake"]

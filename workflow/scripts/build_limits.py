@@ -6,7 +6,7 @@ sha256).  Params: ``snakemake.params.limits`` (the ``limits`` config section) an
 ``snakemake.params.config`` (the full config).  Output: ``snakemake.output.receipt``,
 a small JSON file.  The package directory itself is not a Snakemake output, because
 Snakemake deletes outputs before a rerun and a published version must never vanish;
-it is published atomically by :func:`torquelimits.package.build.build_and_publish`.
+it is published atomically by :func:`torquelimits.package.publish.build_and_publish`.
 No ``from __future__`` import: Snakemake prepends a preamble to this file.
 """
 
@@ -18,7 +18,8 @@ import pandas as pd
 import torch
 
 from torquelimits.limits.coordinates import REQUIRED_COLUMNS, parse_joint_config
-from torquelimits.package.build import build_and_publish, resolve_limits_config
+from torquelimits.limits.fit import resolve_limits_config
+from torquelimits.package.publish import build_and_publish
 
 
 def main(snakemake) -> None:  # noqa: ANN001 - the object Snakemake injects

@@ -8,7 +8,7 @@ This module only ties the pieces together, in the order of the paper's Section 4
    (:func:`~torquelimits.dynamics.contacts.detect_contacts`);
 3. :func:`~torquelimits.dynamics.rnea.rnea` without contacts: the root wrench ``M[0:6,:] q̈ + C[0:6]``
    that the ground must supply;
-4. :func:`~torquelimits.dynamics.contact_qp.solve_contact_forces`: friction-pyramid forces per frame;
+4. :func:`~torquelimits.dynamics.qp.solve_contact_forces`: friction-pyramid forces per frame;
 5. the joint torques with those forces applied, ``Q = (M q̈ + C) − Jᵀ f``
    (:func:`~torquelimits.dynamics.rnea.external_generalized_forces` gives ``Jᵀ f``), and the root
    residual the contacts could not supply.
@@ -27,7 +27,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from torquelimits.body.segments import BodyModel
-from torquelimits.dynamics.contact_qp import DEFAULT_FORCE_TOL, DEFAULT_INFEASIBLE_RTOL, solve_contact_forces
+from torquelimits.dynamics.qp import DEFAULT_FORCE_TOL, DEFAULT_INFEASIBLE_RTOL, solve_contact_forces
 from torquelimits.dynamics.contacts import (DEFAULT_GROUND_PERCENTILE, DEFAULT_HEIGHT_TOL, DEFAULT_SPEED_TOL, GroundPlane,
                                    detect_contacts, estimate_ground)
 from torquelimits.core.rotations import quaternion_log

@@ -1,0 +1,16 @@
+"""The per-frame contact QP: friction-pyramid forces that supply the root wrench.
+
+:func:`solve_contact_forces` is the entry point (:mod:`.solve`, which states the problem);
+:mod:`.problem` builds the mapped CasADi Functions, :mod:`.reduced` holds the exact
+3 n-variable form for 4-sided pyramids, :mod:`.certificate` the per-frame duality-gap check.
+"""
+
+from torquelimits.dynamics.qp.certificate import certify_solution
+from torquelimits.dynamics.qp.problem import DEFAULT_SOLVER_OPTIONS, FORMULATIONS, ContactQPError, mapped_qp_function
+from torquelimits.dynamics.qp.reduced import expand_reduced
+from torquelimits.dynamics.qp.solve import (DEFAULT_EPS, DEFAULT_FORCE_TOL, DEFAULT_INFEASIBLE_RTOL, QP_STATUSES,
+                                            ContactSolution, solve_contact_forces, solve_group)
+
+__all__ = ["QP_STATUSES", "DEFAULT_EPS", "DEFAULT_FORCE_TOL", "DEFAULT_INFEASIBLE_RTOL", "DEFAULT_SOLVER_OPTIONS",
+           "ContactSolution", "ContactQPError", "solve_contact_forces", "solve_group", "certify_solution",
+           "mapped_qp_function", "expand_reduced", "FORMULATIONS"]

@@ -1,0 +1,159 @@
+"""Per-frame certificate of a contact-QP solution: projection onto the pyramids and a duality gap.
+
+Because the objective is ``2 eps``-strongly convex, a Lagrangian duality gap ``gap >= J - J*``
+bounds the error of the frame's stacked contact forces by ``||B|| sqrt(gap / eps)`` newtons,
+whatever the solver reported.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from torquelimits.dynamics.contacts import PyramidBasis
+
+
+# Non-finite solver output is expected from failed solves; it propagates to a non-finite bound
+# and the frame's status, so numpy's warnings would only be noise.
+@np.errstate(invalid="ignore", over="ignore", divide="ignore")
+def certify_solution(
+    jacobian: NDArray[np.float64],
+    wrench: NDArray[np.float64],
+    lam: NDArray[np.float64],
+    lam_a: NDArray[np.float64],
+    lam_x: NDArray[np.float64],
+    basis: PyramidBasis,
+    eps: float,
+) -> dict[str, NDArray[np.float64]]:
+    """Project solver output onto the pyramids and certify it by a duality gap.
+
+    Parameters
+    ----------
+    jacobian : ndarray, shape (T, 6, K n)
+        Contact Jacobians of the frames' active contacts.
+    wrench : ndarray, shape (T, 6)
+        Root wrenches W (N, N·m).
+    lam : ndarray, shape (T, K n)
+        Solver primal output (N).
+    lam_a, lam_x : ndarray, shapes (T, n) and (T, K n)
+        Solver multipliers in CasADi's convention (negative at active lower bounds).
+    basis : PyramidBasis
+        Friction pyramid.
+    eps : float
+        Regularisation weight.
+
+    Returns
+    -------
+    dict
+        ``lam`` (T, K n) projected feasible coefficients; ``objective`` (T,) J at them;
+        ``unconstrained_objective`` (T,) J_u; ``gap`` (T,) duality gap bound on
+        ``J - J*``; ``force_error_bound`` (T,) N; ``residual`` (T, 6) ``W - G lam``.
+        Non-finite solver output gives non-finite entries.
+
+    Notes
+    -----
+    Weak duality for ``min 1/2 x^T H x + g^T x`` s.t. ``D x >= 0`` with any ``y >= 0``:
+    ``f(x) - f* <= y^T D x + 1/2 r^T H^-1 r``, ``r = H x + g - D^T y``. ``H^-1`` is applied
+    through the 6x6 system ``M = G G^T + eps I`` (push-through identity), so the cost per
+    frame does not grow with the square of the number of contacts.
+    """
+    n_frames, _, n_vars = jacobian.shape
+    n_coeffs = basis.directions.shape[1]
+    n_contacts = n_vars // n_coeffs
+    mu = basis.mu
+
+    dual_bounds = np.maximum(-lam_x, 0.0)  # (T, K n)
+    dual_friction = np.maximum(-lam_a, 0.0)  # (T, n)
+
+    # Snap onto the constraints the solver reports active (positive multiplier) when the
+    # primal is within rounding of them: an active-set solver leaves ~1e-10 N there, which
+    # would otherwise dominate the gap through y^T D x. Safe whatever the solver did: the
+    # certificate below is evaluated on the final feasible point.
+    raw = lam.reshape(n_frames, n_contacts, n_coeffs)
+    snap_tol = 1e-7 * (1.0 + np.nanmax(np.abs(raw), axis=(1, 2), initial=0.0))
+    coeffs = np.maximum(raw, 0.0)
+    bound_active = (dual_bounds.reshape(raw.shape) > 0.0) & (
+        coeffs <= snap_tol[:, None, None]
+    )
+    coeffs[bound_active] = 0.0
+    tangential_sum = coeffs[..., 1:].sum(axis=-1)
+    allowed = mu * coeffs[..., 0]
+    row_active = (dual_friction > 0.0) & (
+        np.abs(allowed - tangential_sum) <= snap_tol[:, None]
+    )
+    # Shrink tangential parts that exceed the pyramid, and put those on an active face
+    # exactly on it.
+    rescale = ((tangential_sum > allowed) | row_active) & (tangential_sum > 0.0)
+    factor = np.where(rescale, allowed / np.where(rescale, tangential_sum, 1.0), 1.0)
+    coeffs[..., 1:] *= factor[..., None]
+    # An active face with no tangential part left and lam_n within rounding of 0 is the
+    # apex; a degenerate active set there (e.g. the reduced formulation's four faces at
+    # x = 0) may carry the multiplier on the face instead of the lam_n bound, so lam_n goes
+    # to 0 too. (With mu = 0 every face is active, hence the test on lam_n itself.)
+    apex = row_active & (tangential_sum == 0.0) & (coeffs[..., 0] <= snap_tol[:, None])
+    coeffs[..., 0] = np.where(apex, 0.0, coeffs[..., 0])
+    x = coeffs.reshape(n_frames, n_vars)
+    friction_values = coeffs @ basis.friction_row  # (T, n), >= 0 up to rounding
+
+    # Batched matmul rather than einsum: same sums, measured several times faster here.
+    g_x = (jacobian @ x[..., None])[..., 0]  # G x, (T, 6)
+    residual = wrench - g_x
+    # Gradient of 1/2 x^T H x + g^T x, H = 2 (G^T G + eps I), g = -2 G^T W.
+    gradient = (-2.0 * (residual[:, None, :] @ jacobian)[:, 0] + 2.0 * eps * x).reshape(
+        n_frames, n_contacts, n_coeffs
+    )
+    row = basis.friction_row
+
+    # Candidate 2: multipliers rebuilt from the primal alone, per contact. On coefficients
+    # off their bound, stationarity reads gradient_i = row_i * y_friction, so y_friction is
+    # their least-squares fit; with every coefficient at 0 the smallest y_friction that
+    # keeps the bound multipliers non-negative is taken.
+    off_bound = coeffs > snap_tol[:, None, None]
+    weights = off_bound * row
+    denominator = np.einsum("tck,k->tc", weights, row)
+    fitted = np.einsum("tck,tck->tc", weights, gradient) / np.where(
+        denominator > 0.0, denominator, 1.0
+    )
+    lowest = np.max(-gradient[..., 1:], axis=-1)
+    estimated_friction = np.maximum(np.where(denominator > 0.0, fitted, lowest), 0.0)
+    estimated_bounds = np.maximum(gradient - row * estimated_friction[..., None], 0.0)
+
+    gram = jacobian @ jacobian.transpose(0, 2, 1) + eps * np.eye(6)
+    candidates = (
+        (dual_bounds.reshape(coeffs.shape), dual_friction),
+        (estimated_bounds, estimated_friction),
+    )
+    stationarity = [
+        (gradient - y_bounds - row * y_friction[..., None]).reshape(n_frames, n_vars)
+        for y_bounds, y_friction in candidates
+    ]
+    # |y_i (D x)_i| rather than y_i (D x)_i: rounding makes some (D x)_i ~ -1e-16 |x|, and
+    # the bound must stay an upper bound.
+    complementarity = [
+        np.abs(y_bounds * coeffs).sum(axis=(1, 2)) + np.abs(y_friction * friction_values).sum(axis=1)
+        for y_bounds, y_friction in candidates
+    ]
+    g_r = [(jacobian @ r[..., None])[..., 0] for r in stationarity]
+    solved = np.linalg.solve(gram, np.stack([wrench, *g_r], axis=-1))  # (T, 6, 3)
+    gaps = []
+    for index, r in enumerate(stationarity):
+        # r^T H^-1 r = (|r|^2 - (G r)^T M^-1 (G r)) / (2 eps), M = G G^T + eps I.
+        r_h_r = (
+            np.einsum("ti,ti->t", r, r) - np.einsum("ti,ti->t", g_r[index], solved[..., 1 + index])
+        ) / (2.0 * eps)
+        gaps.append(complementarity[index] + 0.5 * np.maximum(r_h_r, 0.0))
+    gap = np.fmin(gaps[0], gaps[1])
+    objective = np.einsum("ti,ti->t", residual, residual) + eps * np.einsum("ti,ti->t", x, x)
+    unconstrained = eps * np.einsum("ti,ti->t", wrench, solved[..., 0])
+    basis_norm = np.linalg.norm(basis.directions, ord=2)
+    # Allowance for rounding in x itself (~1e-16 relative, amplified by conditioning).
+    rounding = 1e-11 * (1.0 + np.abs(x).max(axis=1, initial=0.0))
+    force_error_bound = basis_norm * np.sqrt(gap / eps) + rounding
+    return {
+        "lam": x,
+        "objective": objective,
+        "unconstrained_objective": unconstrained,
+        "gap": gap,
+        "force_error_bound": force_error_bound,
+        "residual": residual,
+    }

@@ -1,0 +1,335 @@
+"""Friction-pyramid contact forces that best supply each frame's root wrench (the API).
+
+For every frame with active contacts::
+
+    minimise_lam  J(lam) = ||W - G lam||^2 + eps ||lam||^2
+    subject to    lam >= 0,   sum_i lam_{c,i} <= mu lam_{c,0}   for every active contact c,
+
+``W`` (6,) the root wrench from RNEA's root rows (force, moment about the root joint origin,
+world axes), ``G`` (6, K n) the stacked pyramid Jacobian of the n active contacts
+(:func:`torquelimits.dynamics.contacts.contact_jacobian`), ``K = 1 + sides``. Frames are
+grouped by contact count, each group solved by one mapped CasADi Function
+(:mod:`.problem`), then certified frame by frame (:mod:`.certificate`). Statuses: ``ok``
+(certified within ``force_tol``), ``no_contact``, ``failed`` (not certifiable; NaN outputs),
+``infeasible`` (certified, but more than ``infeasible_rtol`` of ``||W||`` unexplained). The
+choices behind eps, the solver defaults and the certificate: docs/decisions.md.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Mapping
+
+import numpy as np
+from numpy.typing import NDArray
+
+from torquelimits.dynamics.contacts import PyramidBasis, contact_jacobian, pyramid_basis
+from torquelimits.dynamics.qp.certificate import certify_solution
+from torquelimits.dynamics.qp.problem import (ContactQPError, mapped_qp_function, quiet_solver, resolve_formulation,
+                                              resolve_solver_options)
+from torquelimits.dynamics.qp.reduced import expand_reduced
+
+QP_STATUSES: tuple[str, ...] = ("ok", "no_contact", "failed", "infeasible")
+DEFAULT_EPS: float = 1e-4
+#: Certified bound (N) on the error of a frame's stacked contact forces for status 'ok'.
+DEFAULT_FORCE_TOL: float = 0.1
+DEFAULT_INFEASIBLE_RTOL: float = 0.1
+_STATUS_DTYPE = "<U10"
+
+
+@dataclass(frozen=True)
+class ContactSolution:
+    """Per-frame contact forces and their diagnostics (T frames, C candidate contacts).
+
+    Attributes
+    ----------
+    forces : ndarray, shape (T, C, 3)
+        Ground reaction force (N, world axes) at each contact point; 0 for inactive
+        contacts, NaN in every contact of a ``'failed'`` frame.
+    lam : ndarray, shape (T, C, K)
+        Pyramid coefficients (N), ``forces[t, c] = B @ lam[t, c]``; 0 for inactive contacts,
+        NaN for failed frames.
+    status : ndarray of str, shape (T,)
+        One of ``'ok'``, ``'no_contact'``, ``'failed'``, ``'infeasible'`` (docs/decisions.md).
+    residual : ndarray, shape (T, 6)
+        ``W - G lam`` (N, N·m): the part of the root wrench the contacts do not supply; equal
+        to ``W`` without contact, NaN for failed frames.
+    objective : ndarray, shape (T,)
+        ``||W - G lam||^2 + eps ||lam||^2`` at the returned coefficients; NaN when failed.
+    force_error_bound : ndarray, shape (T,)
+        Certified upper bound (N) on the 2-norm of the error of the frame's stacked contact
+        forces with respect to the exact QP optimum; 0 without contact.
+    n_active : ndarray of int, shape (T,)
+        Number of active contacts.
+    """
+
+    forces: NDArray[np.float64]
+    lam: NDArray[np.float64]
+    status: NDArray[np.str_]
+    residual: NDArray[np.float64]
+    objective: NDArray[np.float64]
+    force_error_bound: NDArray[np.float64]
+    n_active: NDArray[np.int64]
+
+
+def solve_group(
+    jacobian: NDArray[np.float64],
+    wrench: NDArray[np.float64],
+    n_contacts: int,
+    basis: PyramidBasis,
+    eps: float,
+    solver: str,
+    solver_options: Mapping[str, Any] | None,
+    batch: int,
+    threads: int,
+    formulation: str = "auto",
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """Solve all frames sharing one active-contact count; returns lam, lam_a, lam_x.
+
+    ``jacobian`` is the full (T, 6, K n) contact Jacobian and the outputs are always those
+    of the original problem (shapes (T, K n), (T, n), (T, K n)), whichever formulation is
+    solved.
+    """
+    formulation = resolve_formulation(formulation, basis)
+    n_frames, _, n_vars = jacobian.shape
+    if formulation == "reduced":
+        solved_jacobian = jacobian.reshape(n_frames, 6, n_contacts, 5)[..., :3].reshape(
+            n_frames, 6, 3 * n_contacts
+        )
+        n_solved, n_rows = 3 * n_contacts, 4 * n_contacts
+    else:
+        solved_jacobian, n_solved, n_rows = jacobian, n_vars, n_contacts
+    # Small groups use a smaller power-of-two map so that padding stays below 2x.
+    group_batch = int(min(batch, 1 << max(0, int(np.ceil(np.log2(max(n_frames, 1)))))))
+    function = mapped_qp_function(
+        n_contacts, basis, eps, solver, solver_options, group_batch, threads, formulation
+    )
+    lam = np.empty((n_frames, n_solved))
+    lam_a = np.empty((n_frames, n_rows))
+    lam_x = np.empty((n_frames, n_solved))
+    # Zero-copy evaluation through CasADi's Function buffer: converting NumPy arrays to and
+    # from DM element by element cost more than the QPs themselves (measured ~130 ns per
+    # input and ~80 ns per output element, i.e. ~16 us/frame at 8 contacts). The buffer
+    # reads raw column-major memory: G (6, batch V) column-major is the C-order array
+    # (batch, V, 6), W (6, batch) is (batch, 6), and each output (R, batch) is (batch, R).
+    # Padding frames (G = 0, W = 0) have the trivial solution lam = 0.
+    block_g = np.zeros((group_batch, n_solved, 6))
+    block_w = np.zeros((group_batch, 6))
+    outputs = (
+        np.empty((group_batch, n_solved)),
+        np.empty((group_batch, n_rows)),
+        np.empty((group_batch, n_solved)),
+    )
+    buffer, evaluate = function.buffer()
+    buffer.set_arg(0, memoryview(block_g))
+    buffer.set_arg(1, memoryview(block_w))
+    for index, output in enumerate(outputs):
+        buffer.set_res(index, memoryview(output))
+    for start in range(0, n_frames, group_batch):
+        stop = min(start + group_batch, n_frames)
+        size = stop - start
+        block_g[:size] = solved_jacobian[start:stop].transpose(0, 2, 1)
+        block_w[:size] = wrench[start:stop]
+        if size < group_batch:
+            block_g[size:] = 0.0
+            block_w[size:] = 0.0
+        with quiet_solver(solver):
+            evaluate()
+        if buffer.ret() != 0:
+            # CasADi reports a failed evaluation (where a DM call would raise): the block's
+            # outputs are not to be trusted, so its frames get NaN and fail certification.
+            for output in outputs:
+                output.fill(np.nan)
+        lam[start:stop] = outputs[0][:size]
+        lam_a[start:stop] = outputs[1][:size]
+        lam_x[start:stop] = outputs[2][:size]
+    if formulation == "reduced":
+        return expand_reduced(lam, lam_a, lam_x, eps)
+    return lam, lam_a, lam_x
+
+
+def validate_inputs(
+    root_wrench: NDArray[np.float64],
+    contact_points: NDArray[np.float64],
+    root_position: NDArray[np.float64],
+    active: NDArray[np.bool_],
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
+    wrench = np.asarray(root_wrench, dtype=np.float64)
+    points = np.asarray(contact_points, dtype=np.float64)
+    root = np.asarray(root_position, dtype=np.float64)
+    active_mask = np.asarray(active)
+    if wrench.ndim != 2 or wrench.shape[1] != 6:
+        raise ContactQPError(f"root_wrench must have shape (T, 6), got {wrench.shape}")
+    n_frames = wrench.shape[0]
+    if points.ndim != 3 or points.shape[0] != n_frames or points.shape[2] != 3:
+        raise ContactQPError(
+            f"contact_points must have shape ({n_frames}, C, 3), got {points.shape}"
+        )
+    if root.shape != (n_frames, 3):
+        raise ContactQPError(f"root_position must have shape ({n_frames}, 3), got {root.shape}")
+    if active_mask.dtype != np.bool_ or active_mask.shape != points.shape[:2]:
+        raise ContactQPError(
+            f"active must be a bool array of shape {points.shape[:2]}, "
+            f"got {active_mask.dtype} {active_mask.shape}"
+        )
+    frame_has_contact = active_mask.any(axis=1)
+    bad = ~np.all(np.isfinite(wrench), axis=1)
+    bad |= frame_has_contact & ~np.all(np.isfinite(root), axis=1)
+    bad |= np.any(active_mask & ~np.all(np.isfinite(points), axis=2), axis=1)
+    if bad.any():
+        frames = np.flatnonzero(bad)
+        raise ContactQPError(
+            f"non-finite root wrench, root position or active contact point in "
+            f"{frames.size} frame(s), first at frame {frames[0]}"
+        )
+    return wrench, points, root, active_mask
+
+
+def solve_contact_forces(
+    root_wrench: NDArray[np.float64],
+    contact_points: NDArray[np.float64],
+    root_position: NDArray[np.float64],
+    active: NDArray[np.bool_],
+    mu: float = 1.0,
+    sides: int = 4,
+    eps: float = DEFAULT_EPS,
+    solver: str = "daqp",
+    solver_options: Mapping[str, Any] | None = None,
+    batch: int = 1024,
+    threads: int = 2,
+    force_tol: float = DEFAULT_FORCE_TOL,
+    infeasible_rtol: float = DEFAULT_INFEASIBLE_RTOL,
+    formulation: str = "auto",
+) -> ContactSolution:
+    """Friction-pyramid contact forces that best supply each frame's root wrench.
+
+    Frames are grouped by their number of active contacts n; each group is solved by one
+    mapped CasADi QP Function (docs/decisions.md), then certified frame by frame. With
+    ``sides = 4`` the QP is solved in its exact 3 n-variable form (same solution, about
+    twice as fast); the certificate is always that of the problem stated here.
+
+    Parameters
+    ----------
+    root_wrench : ndarray, shape (T, 6)
+        Net external wrench the body needs (N, N·m): force, then moment about the root
+        joint origin, world axes (RNEA's root row).
+    contact_points : ndarray, shape (T, C, 3)
+        World positions (m) of the C candidate contact points. Non-finite values are
+        allowed only where the contact is inactive.
+    root_position : ndarray, shape (T, 3)
+        World position (m) of the root joint origin.
+    active : ndarray of bool, shape (T, C)
+        Contact flags (e.g. :func:`contacts.detect_contacts`).
+    mu : float, default 1.0
+        Friction coefficient.
+    sides : int, default 4
+        Pyramid sides.
+    eps : float, default 1e-4
+        Regularisation weight (docs/decisions.md), > 0.
+    solver : str, default 'daqp'
+        CasADi conic plugin.
+    solver_options : mapping or None
+        ``ca.conic`` options; None uses :data:`DEFAULT_SOLVER_OPTIONS` for the solver.
+        ``error_on_fail`` is always set to False (failures are caught by the certificate).
+    batch : int, default 1024
+        Frames per mapped call (upper bound; small groups use a smaller map).
+    threads : int, default 2
+        Threads of the mapped evaluation.
+    force_tol : float, default 0.1
+        Largest certified force error bound (N) accepted as solved: about 1e-4 of a body
+        weight, negligible against mocap force errors, yet it rejects the 1-400 N errors that
+        loosely converged solvers (OSQP at its defaults) return while reporting success. The
+        bound comes from a duality gap, which rounding alone keeps near 1e-13 ||W||^2: on the
+        demo squat (8 contacts, 785 N) daqp's exact solutions got bounds of 0.01-0.025 N, so
+        the first default of 0.01 N rejected correct frames.
+    infeasible_rtol : float, default 0.1
+        Relative unexplained wrench above which a solved frame is ``'infeasible'``.
+    formulation : {'auto', 'general', 'reduced'}, default 'auto'
+        QP solved: 'auto' is 'reduced' for 4-sided pyramids; both have the same solution.
+
+    Returns
+    -------
+    ContactSolution
+        Forces, coefficients, status, residual wrench, objective and certificate per frame.
+
+    Raises
+    ------
+    ContactQPError
+        (a ``ValueError``) on bad shapes, non-finite inputs in frames that need them, or
+        invalid options.
+    """
+    wrench, points, root, active_mask = validate_inputs(
+        root_wrench, contact_points, root_position, active
+    )
+    if not (np.isfinite(eps) and eps > 0.0):
+        raise ContactQPError(f"eps must be finite and > 0 (it makes the QP strictly convex), got {eps}")
+    if int(batch) < 1 or int(threads) < 1:
+        raise ContactQPError(f"batch and threads must be >= 1, got {batch}, {threads}")
+    if not (force_tol > 0.0 and infeasible_rtol >= 0.0):
+        raise ContactQPError(
+            f"force_tol must be > 0 and infeasible_rtol >= 0, got {force_tol}, {infeasible_rtol}"
+        )
+    basis = pyramid_basis(mu, sides)
+    # Validate even if no frame has contact.
+    resolve_solver_options(solver, solver_options)
+    formulation = resolve_formulation(formulation, basis)
+
+    n_frames, n_candidates = active_mask.shape
+    n_coeffs = basis.directions.shape[1]
+    n_active = active_mask.sum(axis=1).astype(np.int64)
+    # Active contacts first, in their original order, for every frame.
+    order = np.argsort(~active_mask, axis=1, kind="stable")
+
+    forces = np.zeros((n_frames, n_candidates, 3))
+    lam_out = np.zeros((n_frames, n_candidates, n_coeffs))
+    status = np.full(n_frames, "no_contact", dtype=_STATUS_DTYPE)
+    residual = wrench.copy()
+    objective = np.einsum("ti,ti->t", wrench, wrench)
+    force_error_bound = np.zeros(n_frames)
+
+    for n_contacts in np.unique(n_active[n_active > 0]):
+        frames = np.flatnonzero(n_active == n_contacts)
+        contact_index = order[frames, :n_contacts]  # (F, n)
+        jacobian = contact_jacobian(
+            points[frames[:, None], contact_index], root[frames], basis
+        )
+        raw_lam, lam_a, lam_x = solve_group(
+            jacobian, wrench[frames], int(n_contacts), basis, eps, solver,
+            solver_options, int(batch), int(threads), formulation,
+        )
+        cert = certify_solution(jacobian, wrench[frames], raw_lam, lam_a, lam_x, basis, eps)
+        objective_floor = cert["unconstrained_objective"] * (1.0 - 1e-9) - 1e-12
+        solved = (
+            np.isfinite(cert["force_error_bound"])
+            & np.isfinite(cert["objective"])
+            & (cert["force_error_bound"] <= force_tol)
+            & (cert["objective"] >= objective_floor)
+        )
+        misfit = np.linalg.norm(cert["residual"], axis=1)
+        unexplained = misfit > infeasible_rtol * np.linalg.norm(wrench[frames], axis=1)
+        group_status = np.where(solved, np.where(unexplained, "infeasible", "ok"), "failed")
+
+        coeffs = cert["lam"].reshape(frames.size, int(n_contacts), n_coeffs)
+        coeffs[~solved] = np.nan
+        lam_out[frames[:, None], contact_index] = coeffs
+        forces[frames[:, None], contact_index] = np.einsum(
+            "ik,tck->tci", basis.directions, coeffs
+        )
+        forces[frames[~solved]] = np.nan
+        lam_out[frames[~solved]] = np.nan
+        group_residual = cert["residual"].copy()
+        group_residual[~solved] = np.nan
+        residual[frames] = group_residual
+        objective[frames] = np.where(solved, cert["objective"], np.nan)
+        force_error_bound[frames] = cert["force_error_bound"]
+        status[frames] = group_status
+
+    return ContactSolution(
+        forces=forces,
+        lam=lam_out,
+        status=status,
+        residual=residual,
+        objective=objective,
+        force_error_bound=force_error_bound,
+        n_active=n_active,
+    )

@@ -1,0 +1,92 @@
+"""Provenance of a package: content hashes of inputs and files, library versions, git state."""
+
+from __future__ import annotations
+
+import hashlib
+import platform
+import subprocess
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+import pandas as pd
+
+
+def corpus_content_hash(manifests: Sequence[pd.DataFrame]) -> str:
+    """SHA-256 over the sorted (clip_id, sha256) pairs of the input corpora.
+
+    Paths are left out: they depend on where the corpus is mounted, not on its content.
+
+    Parameters
+    ----------
+    manifests : sequence of DataFrame
+        Corpus manifests with columns ``clip_id`` and ``sha256``.
+
+    Returns
+    -------
+    str
+        Hex digest.
+    """
+    pairs = []
+    for table in manifests:
+        missing = {"clip_id", "sha256"} - set(table.columns)
+        if missing:
+            raise ValueError(f"corpus manifest lacks columns {sorted(missing)}")
+        pairs += list(zip(table["clip_id"].astype(str), table["sha256"].astype(str)))
+    digest = hashlib.sha256()
+    for clip_id, sha in sorted(set(pairs)):
+        digest.update(f"{clip_id}\t{sha}\n".encode())
+    return digest.hexdigest()
+
+
+def file_sha256(path: Path) -> str:
+    """Hex SHA-256 of a file's bytes."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as handle:
+        for chunk in iter(lambda: handle.read(1 << 20), b""):
+            digest.update(chunk)
+    return digest.hexdigest()
+
+
+def library_versions() -> dict[str, str]:
+    """Versions of Python and the libraries that shape the package bytes."""
+    from importlib import metadata
+
+    versions = {"python": platform.python_version()}
+    for dist in ("torquelimits", "numpy", "scipy", "pandas", "pyarrow", "torch", "onnx",
+                 "onnxruntime", "matplotlib"):
+        try:
+            versions[dist] = metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            versions[dist] = "not installed"
+    return versions
+
+
+def git_state(repo: Path | None = None) -> dict[str, Any]:
+    """Current commit and dirtiness of the source tree (read-only git calls)."""
+    repo = Path(repo) if repo else Path(__file__).resolve().parents[3]
+
+    def run(*args: str) -> str | None:
+        try:
+            out = subprocess.run(["git", "--no-optional-locks", "-C", str(repo), *args],
+                                 capture_output=True, text=True, timeout=20)
+        except (OSError, subprocess.TimeoutExpired):
+            return None
+        return out.stdout.strip() if out.returncode == 0 else None
+
+    commit = run("rev-parse", "HEAD")
+    status = run("status", "--porcelain")
+    return {"commit": commit, "dirty": None if status is None else bool(status)}
+
+
+def to_jsonable(value: Any) -> Any:
+    """Convert NumPy scalars/arrays and tuples for JSON."""
+    if isinstance(value, Mapping):
+        return {str(k): to_jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [to_jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    return value

@@ -1,0 +1,258 @@
+"""Write, publish and verify versioned torque-limit model packages.
+
+A package lives in ``<models_dir>/<name>/<version>/`` and holds one ONNX file per
+joint, side and limit, ``grids.parquet``, ``samples_summary.parquet``,
+``manifest.json``, ``MODEL_CARD.md`` and one Figure-3-style PNG per joint side.
+
+Publishing is atomic: the package is written into a temporary sibling directory and
+renamed into place.  A version is never overwritten.  If it already exists, its
+*content identity* is compared with the new one: every field of the manifest except
+``created_at``, ``git`` and ``versions`` (the file hashes, the full config, the
+input-corpus hashes and row counts).  Equal identity is a no-op; a difference raises
+:class:`PackageVersionConflict`.  The git commit and library versions are provenance
+of the first publication, not content: a rerun after an unrelated commit that
+reproduces every byte must not fail, and a library change that alters any byte is
+caught by the file hashes.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import os
+import shutil
+import tempfile
+from pathlib import Path
+from typing import Any, Iterable, Mapping, Sequence
+
+import pandas as pd
+
+from torquelimits.limits import coordinates as jc
+from torquelimits.limits import grids as lg
+from torquelimits.limits.fit import FittedLimit, fit_limit_models, resolve_limits_config
+from torquelimits.package.card import model_card, write_plots
+from torquelimits.package.provenance import corpus_content_hash, file_sha256, git_state, library_versions, to_jsonable
+
+PACKAGE_FORMAT = 1
+IDENTITY_EXCLUDED = ("created_at", "git", "versions")
+
+
+class PackageError(ValueError):
+    """Base class of package errors."""
+
+
+class PackageVersionConflict(PackageError):
+    """The version exists with different content."""
+
+
+class PackageIntegrityError(PackageError):
+    """A package's files do not match its manifest."""
+
+
+def write_package(directory: Path, fitted: Sequence[FittedLimit], coords: pd.DataFrame, *,
+                  name: str, version: str, limits: Mapping[str, Any],
+                  full_config: Mapping[str, Any], inputs: Mapping[str, Any],
+                  row_counts: Mapping[str, int], hinge_axes: pd.DataFrame,
+                  created_at: str | None = None, git: Mapping[str, Any] | None = None) -> dict:
+    """Write every package file into an existing empty directory.
+
+    Parameters
+    ----------
+    directory : Path
+    fitted : sequence of FittedLimit
+    coords : DataFrame
+        Joint coordinates (the dots of the plots).
+    name, version : str
+    limits, full_config : mapping
+        Resolved limits config and the pipeline's full config (stored verbatim).
+    inputs : mapping
+        ``corpus_sha256`` and per-file input hashes.
+    row_counts : mapping
+        Filter counts from :func:`torquelimits.limits.coordinates.filter_samples`.
+    hinge_axes : DataFrame
+    created_at : str, optional
+        ISO time; now (UTC) by default.
+    git : mapping, optional
+        ``{"commit": ..., "dirty": ...}``; read from the working tree by default.
+
+    Returns
+    -------
+    dict
+        The manifest written.
+    """
+    directory = Path(directory)
+    for item in fitted:
+        (directory / item.filename).write_bytes(item.onnx_bytes)
+    tables = [lg.grid_table(item.grid) for item in fitted]
+    grids = pd.concat([t[t["limit"] == item.limit] for t, item in zip(tables, fitted)],
+                      ignore_index=True)
+    grids.to_parquet(directory / "grids.parquet", index=False)
+    summary = pd.DataFrame([item.summary | {"onnx_file": item.filename} for item in fitted])
+    summary.to_parquet(directory / "samples_summary.parquet", index=False)
+    plot_files = write_plots(directory, fitted, coords, limits["plots"])
+    (directory / "MODEL_CARD.md").write_text(
+        model_card(name, version, fitted, coords, limits, full_config, inputs, hinge_axes),
+        encoding="utf-8")
+    files = sorted([item.filename for item in fitted] + plot_files
+                   + ["grids.parquet", "samples_summary.parquet", "MODEL_CARD.md"])
+    manifest = {
+        "format": PACKAGE_FORMAT, "name": name, "version": version,
+        "created_at": created_at or _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+        "sign_convention": jc.SIGN_CONVENTION,
+        "hinge_axes": hinge_axes.to_dict(orient="records"),
+        "limits_config": limits, "config": full_config,
+        "inputs": dict(inputs), "row_counts": dict(row_counts),
+        "files": {f: file_sha256(directory / f) for f in files},
+        "versions": library_versions(),
+        "git": dict(git) if git is not None else git_state(),
+    }
+    (directory / "manifest.json").write_text(
+        json.dumps(to_jsonable(manifest), indent=2, sort_keys=True) + "\n", encoding="utf-8")
+    return manifest
+
+
+def package_identity(manifest: Mapping[str, Any]) -> dict[str, Any]:
+    """The manifest without the provenance fields :data:`IDENTITY_EXCLUDED`."""
+    return {k: v for k, v in manifest.items() if k not in IDENTITY_EXCLUDED}
+
+
+def verify_package(directory: Path) -> dict[str, Any]:
+    """Check every file of a package against its manifest hashes.
+
+    Parameters
+    ----------
+    directory : Path
+
+    Returns
+    -------
+    dict
+        The manifest.
+
+    Raises
+    ------
+    PackageIntegrityError
+        Missing manifest, missing or extra files, or a hash mismatch.
+    """
+    directory = Path(directory)
+    manifest_path = directory / "manifest.json"
+    if not manifest_path.is_file():
+        raise PackageIntegrityError(f"{directory}: no manifest.json")
+    manifest = json.loads(manifest_path.read_text(encoding="utf-8"))
+    listed = set(manifest.get("files", {}))
+    present = {p.name for p in directory.iterdir() if p.is_file()} - {"manifest.json"}
+    problems = [f"missing {f}" for f in sorted(listed - present)]
+    problems += [f"not in manifest: {f}" for f in sorted(present - listed)]
+    problems += [f"hash mismatch: {f}" for f in sorted(listed & present)
+                 if file_sha256(directory / f) != manifest["files"][f]]
+    if problems:
+        raise PackageIntegrityError(f"{directory}: " + "; ".join(problems))
+    return manifest
+
+
+def publish_directory(staging: Path, destination: Path) -> str:
+    """Move a fully written package into place, never overwriting a version.
+
+    Parameters
+    ----------
+    staging : Path
+        Complete package (with manifest), on the same file system as ``destination``.
+    destination : Path
+        ``<models_dir>/<name>/<version>``.
+
+    Returns
+    -------
+    str
+        ``"published"`` or ``"unchanged"`` (an identical version existed; ``staging``
+        is removed).
+
+    Raises
+    ------
+    PackageVersionConflict
+        The version exists with different content (``staging`` is removed).
+    """
+    staging, destination = Path(staging), Path(destination)
+    new_manifest = verify_package(staging)
+    try:
+        os.rename(staging, destination)  # atomic; fails if destination exists and is not empty
+        return "published"
+    except OSError:
+        if not destination.exists():
+            raise
+    try:
+        old_manifest = verify_package(destination)
+        if package_identity(old_manifest) != package_identity(new_manifest):
+            changed = sorted(k for k in set(old_manifest) | set(new_manifest)
+                             if k not in IDENTITY_EXCLUDED
+                             and old_manifest.get(k) != new_manifest.get(k))
+            raise PackageVersionConflict(
+                f"{destination} exists with different content (fields {changed}); "
+                "publish under a new version")
+        return "unchanged"
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+
+
+def build_and_publish(samples: pd.DataFrame, corpus_manifests: Sequence[pd.DataFrame],
+                      limits_config: Mapping[str, Any] | None, full_config: Mapping[str, Any], *,
+                      models_root: Path | None = None,
+                      input_files: Iterable[Path] = (), created_at: str | None = None,
+                      git: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """Whole issue-5 stage: samples -> coordinates -> grids -> networks -> package.
+
+    Parameters
+    ----------
+    samples : DataFrame
+        Concatenated samples tables.
+    corpus_manifests : sequence of DataFrame
+        Corpus manifests (``clip_id``, ``sha256``).
+    limits_config : mapping or None
+        ``limits`` config section (merged over the defaults).
+    full_config : mapping
+        Whole pipeline config, stored in the manifest; its ``model.name`` and
+        ``model.version`` name the package unless the limits config does.
+    models_root : Path, optional
+        Overrides ``limits.models_dir`` (default ``<config results>/models``).
+    input_files : iterable of Path
+        Samples files, hashed into the manifest's ``inputs``.
+    created_at, git : optional
+        Override provenance (tests).
+
+    Returns
+    -------
+    dict
+        Receipt: ``name``, ``version``, ``path``, ``status``, ``manifest_sha256``,
+        ``corpus_sha256``.
+    """
+    limits = resolve_limits_config(limits_config)
+    model = full_config.get("model", {}) or {}
+    name = limits["package_name"] or model.get("name")
+    version = limits["package_version"] or model.get("version")
+    if name is None or version is None:
+        raise PackageError("package name/version missing: set limits.package_name and "
+                           "limits.package_version, or model.name and model.version")
+    name, version = str(name), str(version)
+    if not name or "/" in name or not version or "/" in version or version.startswith("."):
+        raise PackageError(f"bad package name/version {name!r}/{version!r}")
+    limits["package_name"], limits["package_version"] = name, version
+    coords, axes, counts = jc.joint_coordinate_table(
+        samples, limits["joints"], limits["qp_status_used"], limits["pool_mirrored_sides"])
+    fitted = fit_limit_models(coords, limits, version, name, axes)
+    inputs = {"corpus_sha256": corpus_content_hash(corpus_manifests),
+              "samples_files": sorted(file_sha256(Path(p)) for p in input_files)}
+    if models_root is None:
+        models_root = limits["models_dir"] or Path(full_config.get("results", "results")) / "models"
+    root = Path(models_root)
+    destination = root / name / version
+    destination.parent.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(prefix=f".{version}.staging-", dir=destination.parent))
+    try:
+        write_package(staging, fitted, coords, name=name, version=version, limits=limits,
+                      full_config=full_config, inputs=inputs, row_counts=counts,
+                      hinge_axes=axes, created_at=created_at, git=git)
+        status = publish_directory(staging, destination)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+    verify_package(destination)
+    return {"name": name, "version": version, "path": str(destination), "status": status,
+            "manifest_sha256": file_sha256(destination / "manifest.json"),
+            "corpus_sha256": inputs["corpus_sha256"]}
