@@ -15,7 +15,7 @@ import pytest
 from torquelimits.limits import networks as ln
 from torquelimits.package import publish as mp
 
-SCRIPT = Path(__file__).resolve().parents[1] / "workflow" / "scripts" / "build_limits.py"
+SCRIPTS = Path(__file__).resolve().parents[1] / "workflow" / "scripts"
 JOINTS = {"knee": {"kind": "hinge", "sides": {"left": "LeftLeg", "right": "RightLeg"}},
           "hip": {"kind": "ball", "sides": {"left": "LeftUpLeg"}}}
 
@@ -53,14 +53,24 @@ def _samples(n: int = 4000) -> pd.DataFrame:
 
 
 def _run_script(tmp: Path, limits: dict, tag: str) -> dict:
-    """Run workflow/scripts/build_limits.py as Snakemake would, with an injected ``snakemake``."""
+    """Run the limits rules' scripts as Snakemake would (one part per joint, then the package),
+    with an injected ``snakemake``."""
     receipt = tmp / f"receipt_{tag}.json"
+    samples = [str(tmp / "samples.parquet")]
+    config = {"limits": limits, "body": {"density": 1000}}
+    parts = []
+    for joint in limits["joints"]:
+        parts.append(str(tmp / f"parts_{tag}" / joint))
+        snakemake = SimpleNamespace(
+            input=SimpleNamespace(samples=samples), wildcards=SimpleNamespace(joint=joint),
+            params=SimpleNamespace(limits=limits, config=config, files={"synthetic": samples}),
+            output=SimpleNamespace(part=parts[-1]), log=[str(tmp / f"limits_{joint}.log")])
+        runpy.run_path(str(SCRIPTS / "limits_joint.py"), init_globals={"snakemake": snakemake})
     snakemake = SimpleNamespace(
-        input=SimpleNamespace(samples=[str(tmp / "samples.parquet")],
-                              manifests=[str(tmp / "manifest.parquet")]),
-        params=SimpleNamespace(limits=limits, config={"limits": limits, "body": {"density": 1000}}),
+        input=SimpleNamespace(parts=parts, samples=samples, manifests=[str(tmp / "manifest.parquet")]),
+        params=SimpleNamespace(limits=limits, config=config),
         output=SimpleNamespace(receipt=str(receipt)), log=[str(tmp / "limits.log")])
-    runpy.run_path(str(SCRIPT), init_globals={"snakemake": snakemake})
+    runpy.run_path(str(SCRIPTS / "build_limits.py"), init_globals={"snakemake": snakemake})
     return json.loads(receipt.read_text())
 
 

@@ -1,9 +1,36 @@
-rule limits:
-    # Grids, networks and the published package, from the samples of every corpus. The
-    # package folder is published atomically by the script and is deliberately not an output
-    # (Snakemake deletes outputs before a rerun; a published version must never vanish).
+rule limits_joint:
+    # One model joint: its grids, networks and plots, from only its rows and columns of the
+    # samples. One job per joint, so the networks train in parallel and memory scales with one
+    # joint's rows.
     input:
-        samples=[f"{RESULTS}/{c}/samples/shard{s}.parquet" for c in CORPORA for s in corpus_shards(c)],
+        samples=samples_files(),
+    output:
+        part=directory(f"{RESULTS}/limits/parts/{{joint}}"),
+    params:
+        limits=config["limits"],
+        config=config,
+        files=samples_by_corpus(),
+    threads: 1
+    resources:
+        mem_mb=2048,
+        runtime=30,
+    conda:
+        "../../environment.yml"
+    log:
+        f"{RESULTS}/logs/limits/{{joint}}.log",
+    benchmark:
+        f"{RESULTS}/benchmarks/limits/{{joint}}.tsv"
+    script:
+        "../scripts/limits_joint.py"
+
+
+rule limits:
+    # The published package, assembled from the joints' parts. The package folder is
+    # published atomically by the script and is deliberately not an output (Snakemake deletes
+    # outputs before a rerun; a published version must never vanish).
+    input:
+        parts=expand(f"{RESULTS}/limits/parts/{{joint}}", joint=model_joints()),
+        samples=samples_files(),
         manifests=[f"{RESULTS}/{c}/manifest.parquet" for c in CORPORA],
     output:
         receipt=model_receipt(),
@@ -11,6 +38,9 @@ rule limits:
         limits=config["limits"],
         config=config,
     threads: 1
+    resources:
+        mem_mb=1024,
+        runtime=15,
     conda:
         "../../environment.yml"
     log:

@@ -1,12 +1,13 @@
-"""Snakemake script: samples Parquet files -> published torque-limit package (issue 5).
+"""Snakemake script: the limits parts of every model joint -> the published torque-limit package.
 
-Inputs: ``snakemake.input.samples`` (list of samples Parquet files, possibly several
-corpora) and ``snakemake.input.manifests`` (corpus manifests with clip_id, path,
-sha256).  Params: ``snakemake.params.limits`` (the ``limits`` config section) and
-``snakemake.params.config`` (the full config).  Output: ``snakemake.output.receipt``,
-a small JSON file.  The package directory itself is not a Snakemake output, because
-Snakemake deletes outputs before a rerun and a published version must never vanish;
-it is published atomically by :func:`torquelimits.package.publish.build_and_publish`.
+Inputs: ``snakemake.input.parts`` (one folder per model joint, written by
+``limits_joint.py``, in joint-config order), ``snakemake.input.samples`` (hashed into the
+manifest) and ``snakemake.input.manifests`` (corpus manifests with clip_id, path, sha256).
+Params: ``limits`` (the ``limits`` config section) and ``config`` (the full config). Output:
+``snakemake.output.receipt``, a small JSON file. The package directory itself is not a
+Snakemake output, because Snakemake deletes outputs before a rerun and a published version
+must never vanish; it is published atomically by
+:func:`torquelimits.package.publish.publish_parts`.
 No ``from __future__`` import: Snakemake prepends a preamble to this file.
 """
 
@@ -15,32 +16,21 @@ import logging
 from pathlib import Path
 
 import pandas as pd
-import torch
 
-from torquelimits.limits.coordinates import REQUIRED_COLUMNS, parse_joint_config
-from torquelimits.limits.fit import resolve_limits_config
-from torquelimits.package.publish import build_and_publish
+from torquelimits.package.publish import publish_parts
 
 
 def main(snakemake) -> None:  # noqa: ANN001 - the object Snakemake injects
     logging.basicConfig(filename=snakemake.log[0], level=logging.INFO, format="%(asctime)s %(message)s")
-    torch.set_num_threads(1)  # one thread per process: determinism and a fair share of the CPU
-    samples_files = [Path(p) for p in snakemake.input.samples]
-    manifest_files = [Path(p) for p in snakemake.input.manifests]
-    if not samples_files:
-        raise ValueError("build_limits: snakemake.input.samples is empty")
-    # Only the modelled joints' rows and the columns the limits use: memory scales with those.
-    joints = sorted({name for spec in parse_joint_config(resolve_limits_config(snakemake.params.limits)["joints"])
-                     for name in spec.sides.values()})
-    samples = pd.concat([pd.read_parquet(p, columns=list(REQUIRED_COLUMNS), filters=[("joint", "in", joints)])
-                         for p in samples_files], ignore_index=True)
-    manifests = [pd.read_parquet(p) for p in manifest_files]
-    receipt = build_and_publish(samples, manifests, dict(snakemake.params.limits),
-                                dict(snakemake.params.config), input_files=samples_files)
+    manifests = [pd.read_parquet(p, columns=["clip_id", "sha256"]) for p in snakemake.input.manifests]
+    receipt = publish_parts([Path(p) for p in snakemake.input.parts], manifests, dict(snakemake.params.limits),
+                            dict(snakemake.params.config), input_files=[Path(p) for p in snakemake.input.samples])
     out = Path(snakemake.output.receipt)
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(receipt, indent=2, sort_keys=True) + "\n", encoding="utf-8")
-    logging.info("limits from %d samples rows: %s", len(samples), json.dumps(receipt, sort_keys=True))
+    tmp = out.with_name(f".{out.name}.tmp")
+    tmp.write_text(json.dumps(receipt, indent=2, sort_keys=True) + "\n", encoding="utf-8")
+    tmp.replace(out)
+    logging.info("package from %d parts: %s", len(snakemake.input.parts), json.dumps(receipt, sort_keys=True))
 
 
 if "snakemake" in globals():  # run by Snakemake's script directive

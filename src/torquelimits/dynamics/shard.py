@@ -16,6 +16,7 @@ This module only ties the pieces together, in the order of the paper's Section 4
 
 from __future__ import annotations
 
+import os
 import time
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -277,26 +278,28 @@ def samples_table(motion: Motion, result: ClipDynamics, corpus: str) -> pa.Table
     status_values, status_index = np.unique(result.status[keep].astype(str), return_inverse=True)
 
     def strings(dictionary, indices) -> pa.Array:
-        return pa.DictionaryArray.from_arrays(pa.array(indices, pa.int32()), pa.array(dictionary)).cast(pa.string())
+        # Kept as dictionary arrays: Parquet stores them as dictionary pages and readers get
+        # small integer codes back, never one Python string per row.
+        return pa.DictionaryArray.from_arrays(pa.array(indices, pa.int32()), pa.array(dictionary, pa.string()))
 
     def per_frame(values: np.ndarray) -> np.ndarray:
-        return np.repeat(values[keep], len(joints))
+        return np.repeat(values[keep].astype(np.float32), len(joints))
 
     columns = {
         "corpus": strings([corpus], np.zeros(n_rows, np.int32)),
         "clip": strings([motion.clip_id], np.zeros(n_rows, np.int32)),
         "subject": strings([motion.subject], np.zeros(n_rows, np.int32)),
-        "frame": frame.astype(np.int32), "time": frame / motion.frame_rate,
+        "frame": frame.astype(np.int32), "time": (frame / motion.frame_rate).astype(np.float32),
         "joint": strings(list(motion.skeleton.names), np.tile(joints, len(keep)).astype(np.int32)),
-        **{f"{name}_{axis}": values[:, a] for name, values in (("rot", rotvec), ("omega", omega), ("tau", tau))
-           for a, axis in enumerate("xyz")},
-        "n_contacts": per_frame(result.active.sum(axis=1).astype(np.int16)),
+        **{f"{name}_{axis}": values[:, a].astype(np.float32)
+           for name, values in (("rot", rotvec), ("omega", omega), ("tau", tau)) for a, axis in enumerate("xyz")},
+        "n_contacts": np.repeat(result.active[keep].sum(axis=1).astype(np.int16), len(joints)),
         "grf_x": per_frame(grf[:, 0]), "grf_y": per_frame(grf[:, 1]), "grf_z": per_frame(grf[:, 2]),
         "residual_force": per_frame(np.linalg.norm(residual[:, :3], axis=1)),
         "residual_moment": per_frame(np.linalg.norm(residual[:, 3:], axis=1)),
         "qp_status": strings(list(status_values), np.repeat(status_index.astype(np.int32), len(joints))),
     }
-    return pa.table(columns)
+    return pa.table(columns, schema=SAMPLE_SCHEMA)
 
 
 def clip_summary(motion: Motion, body: BodyModel, result: ClipDynamics, corpus: str,
@@ -351,7 +354,7 @@ def process_shard(manifest: pd.DataFrame, corpus: dict[str, Any], bodies: dict[s
     from torquelimits.ingest.corpus import read_clip
 
     summaries, rejected = [], []
-    writer = None
+    writer = SamplesWriter(samples_path)
     pending: list[ClipContacts] = []
 
     def reject(clip_id: str, path: str, exc: Exception) -> None:
@@ -362,7 +365,6 @@ def process_shard(manifest: pd.DataFrame, corpus: dict[str, Any], bodies: dict[s
             log(f"rejected {clip_id}: {exc}")
 
     def flush() -> None:
-        nonlocal writer
         if not pending:
             return
         body = bodies[pending[0].motion.subject]
@@ -372,11 +374,7 @@ def process_shard(manifest: pd.DataFrame, corpus: dict[str, Any], bodies: dict[s
             with _timed(timings, "table"):
                 table = samples_table(motion, result, corpus["name"])
             with _timed(timings, "write"):
-                if writer is None:
-                    # Dictionary pages for the repeated strings only: trying them on the float
-                    # columns costs 40 % of the write time and saves nothing.
-                    writer = pq.ParquetWriter(samples_path, table.schema, use_dictionary=STRING_COLUMNS)
-                writer.write_table(table)
+                writer.add(table)
             summaries.append(clip_summary(motion, body, result, corpus["name"], settings.gravity))
             if log:
                 s = summaries[-1]
@@ -398,19 +396,79 @@ def process_shard(manifest: pd.DataFrame, corpus: dict[str, Any], bodies: dict[s
             except (MotionError, ValueError) as exc:
                 reject(row.clip_id, row.path, exc)
         flush()
-    finally:
-        if writer is not None:
+        with _timed(timings, "write"):
             writer.close()
-    if writer is None:
-        pq.write_table(SAMPLE_SCHEMA.empty_table(), samples_path)
+    except BaseException:
+        writer.abort()
+        raise
     return pd.DataFrame(summaries), pd.DataFrame(rejected, columns=["clip_id", "path", "reason"])
 
 
 STRING_COLUMNS = ["corpus", "clip", "subject", "joint", "qp_status"]
+_STRING = pa.dictionary(pa.int32(), pa.string())
+#: The samples table (docs/conventions.md): strings as dictionary codes, values as float32
+#: (7 significant digits: far finer than motion capture resolves; half the bytes of float64).
 SAMPLE_SCHEMA = pa.schema(
-    [("corpus", pa.string()), ("clip", pa.string()), ("subject", pa.string()), ("frame", pa.int32()),
-     ("time", pa.float64()), ("joint", pa.string())]
-    + [(f"{q}_{a}", pa.float64()) for q in ("rot", "omega", "tau") for a in "xyz"]
-    + [("n_contacts", pa.int16())] + [(c, pa.float64()) for c in ("grf_x", "grf_y", "grf_z", "residual_force",
+    [("corpus", _STRING), ("clip", _STRING), ("subject", _STRING), ("frame", pa.int32()),
+     ("time", pa.float32()), ("joint", _STRING)]
+    + [(f"{q}_{a}", pa.float32()) for q in ("rot", "omega", "tau") for a in "xyz"]
+    + [("n_contacts", pa.int16())] + [(c, pa.float32()) for c in ("grf_x", "grf_y", "grf_z", "residual_force",
                                                                     "residual_moment")]
-    + [("qp_status", pa.string())])
+    + [("qp_status", _STRING)])
+#: Rows gathered before they are written as one row group per joint (about 34,000 frames of
+#: a 31-joint skeleton): readers of one joint then skip every other row group by the footer
+#: statistics (benchmarks/bench_corpus_scale.py).
+ROW_GROUP_ROWS = 1 << 20
+
+
+class SamplesWriter:
+    """Stream samples tables into one Parquet file, one row group per joint and chunk of frames.
+
+    Tables are gathered until :data:`ROW_GROUP_ROWS` rows, then written sorted by joint
+    (stable, so each joint's rows keep their order): a reader of one joint reads ~1/30 of the
+    file. The file is written under a temporary name and renamed by :meth:`close`.
+    """
+
+    def __init__(self, path: str) -> None:
+        self.path = str(path)
+        self._tmp = f"{self.path}.tmp"
+        self._writer = pq.ParquetWriter(self._tmp, SAMPLE_SCHEMA, use_dictionary=STRING_COLUMNS,
+                                        write_statistics=["joint", "clip", "frame"])
+        self._tables: list[pa.Table] = []
+        self._rows = 0
+
+    def add(self, table: pa.Table) -> None:
+        """Queue one clip's samples (schema :data:`SAMPLE_SCHEMA`)."""
+        self._tables.append(table)
+        self._rows += table.num_rows
+        if self._rows >= ROW_GROUP_ROWS:
+            self._write()
+
+    def _write(self) -> None:
+        if not self._rows:
+            return
+        table = pa.concat_tables(self._tables).unify_dictionaries().combine_chunks()
+        joint = table.column("joint").chunk(0)
+        codes = joint.indices.to_numpy(zero_copy_only=False)
+        names = np.asarray(joint.dictionary.to_pylist(), dtype=object)
+        order = np.argsort(names[codes], kind="stable")
+        table = table.take(pa.array(order))
+        sorted_names = names[codes[order]]
+        starts = np.concatenate(([0], np.flatnonzero(sorted_names[1:] != sorted_names[:-1]) + 1, [len(order)]))
+        for start, stop in zip(starts[:-1], starts[1:]):
+            self._writer.write_table(table.slice(start, stop - start), row_group_size=stop - start)
+        self._tables, self._rows = [], 0
+
+    def close(self) -> None:
+        """Write what is queued, close the file and move it into place."""
+        self._write()
+        self._writer.close()
+        os.replace(self._tmp, self.path)
+
+    def abort(self) -> None:
+        """Close and remove the temporary file (after an error)."""
+        try:
+            self._writer.close()
+        finally:
+            if os.path.exists(self._tmp):
+                os.remove(self._tmp)

@@ -286,6 +286,42 @@ def ball_coordinates(rotvec: np.ndarray, omega: np.ndarray,
             np.linalg.norm(_as_n3(tau, "tau"), axis=1))
 
 
+def scalar_coordinates(rot: np.ndarray, omega: np.ndarray, tau: np.ndarray, kind: str, where: str = "",
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
+    """(angle, velocity, torque) of every row of one skeleton joint in one corpus.
+
+    Parameters
+    ----------
+    rot, omega, tau : (N, 3) ndarray
+        Usable rows (finite, accepted QP status) of one skeleton joint of one corpus, in rad,
+        rad/s and N m; hinge axes are estimated from all of them at once.
+    kind : ``"hinge"`` or ``"ball"``
+    where : str
+        Names the corpus and joint in errors.
+
+    Returns
+    -------
+    angle, velocity, torque : (N,) ndarray (rad, rad/s, N m); velocity NaN where singular
+    axis : (3,) ndarray, the oriented hinge axis, or None for a ball joint
+    """
+    if kind != HINGE:
+        return (*ball_coordinates(rot, omega, tau), None)
+    try:
+        axis = orient_flexion_axis(rot, principal_rotation_axis(rot))
+    except JointCoordinateError as err:
+        raise JointCoordinateError(f"{where}: {err}") from None
+    return (*hinge_coordinates(rot, omega, tau, axis), axis)
+
+
+def hinge_axis_row(corpus: str, spec: JointSpec, side: str, axis: np.ndarray, n_samples: int) -> dict[str, Any]:
+    """One row of the hinge-axes table (see :func:`joint_coordinate_table`)."""
+    return {"corpus": corpus, "model_joint": spec.name, "side": side, "skeleton_joint": spec.sides[side],
+            "axis_x": axis[0], "axis_y": axis[1], "axis_z": axis[2], "n_samples": n_samples}
+
+
+AXES_COLUMNS = ["corpus", "model_joint", "side", "skeleton_joint", "axis_x", "axis_y", "axis_z", "n_samples"]
+
+
 def filter_samples(samples: pd.DataFrame,
                    qp_status_used: Iterable[str] = DEFAULT_QP_STATUS_USED,
                    ) -> tuple[pd.DataFrame, dict[str, int]]:
@@ -373,19 +409,10 @@ def joint_coordinate_table(samples: pd.DataFrame,
                 rot = rows[list(ROT_COLUMNS)].to_numpy(float)
                 omega = rows[list(OMEGA_COLUMNS)].to_numpy(float)
                 tau = rows[list(TAU_COLUMNS)].to_numpy(float)
-                if spec.kind == HINGE:
-                    try:
-                        axis = orient_flexion_axis(rot, principal_rotation_axis(rot))
-                    except JointCoordinateError as err:
-                        raise JointCoordinateError(
-                            f"corpus {corpus!r} joint {skeleton_joint!r}: {err}") from None
-                    angle, velocity, torque = hinge_coordinates(rot, omega, tau, axis)
-                    axis_rows.append({"corpus": corpus, "model_joint": spec.name, "side": side,
-                                      "skeleton_joint": skeleton_joint, "axis_x": axis[0],
-                                      "axis_y": axis[1], "axis_z": axis[2],
-                                      "n_samples": len(rows)})
-                else:
-                    angle, velocity, torque = ball_coordinates(rot, omega, tau)
+                angle, velocity, torque, axis = scalar_coordinates(
+                    rot, omega, tau, spec.kind, f"corpus {corpus!r} joint {skeleton_joint!r}")
+                if axis is not None:
+                    axis_rows.append(hinge_axis_row(corpus, spec, side, axis, len(rows)))
                 good = np.isfinite(velocity)
                 dropped_singular += int((~good).sum())
                 frames.append(pd.DataFrame({
@@ -404,8 +431,7 @@ def joint_coordinate_table(samples: pd.DataFrame,
                     f"usable rows in the samples (corpora {corpora})")
     counts["dropped_singular"] = dropped_singular
     coords = pd.concat(frames, ignore_index=True)
-    axes = pd.DataFrame(axis_rows, columns=["corpus", "model_joint", "side", "skeleton_joint",
-                                            "axis_x", "axis_y", "axis_z", "n_samples"])
+    axes = pd.DataFrame(axis_rows, columns=AXES_COLUMNS)
     return coords, axes, counts
 
 

@@ -67,14 +67,18 @@ def write_plots(directory: Path, fitted: Sequence[FittedLimit], coords: pd.DataF
     return names
 
 
-def model_card(name: str, version: str, fitted: Sequence[FittedLimit], coords: pd.DataFrame,
+def model_card(name: str, version: str, summary: pd.DataFrame, data: Mapping[str, Any],
                limits: Mapping[str, Any], full_config: Mapping[str, Any],
                inputs: Mapping[str, Any], hinge_axes: pd.DataFrame) -> str:
-    """Text of ``MODEL_CARD.md``."""
-    corpora = sorted(coords["corpus"].unique())
-    n_clips = coords[["corpus", "clip"]].drop_duplicates().shape[0]
-    n_frames = coords[["corpus", "clip", "frame"]].drop_duplicates().shape[0]
-    subjects = sorted(coords["subject"].astype(str).unique())
+    """Text of ``MODEL_CARD.md``.
+
+    Parameters
+    ----------
+    summary : the package's ``samples_summary`` table (one row per ONNX file, column ``onnx_file``)
+    data : ``corpora``, ``n_clips``, ``n_frames``, ``subjects`` of the samples used
+        (:func:`torquelimits.package.parts.data_statistics`)
+    """
+    corpora, n_clips, n_frames, subjects = data["corpora"], data["n_clips"], data["n_frames"], data["subjects"]
     body = full_config.get("body", "not given in the config")
     grid, train = limits["grid"], limits["training"]
     lines = [
@@ -105,11 +109,11 @@ def model_card(name: str, version: str, fitted: Sequence[FittedLimit], coords: p
         f"trained on {train['samples_per_cell']} bilinear samples per cell.", "",
         "## Files",
     ]
-    lines += [f"- `{item.filename}`: {item.grid.joint} {item.grid.side} {item.action} limit, "
-              f"grid fit RMSE {item.summary['fit_rmse_grid_nm']:.3g} N m, "
-              f"{item.summary['n_cells_filled']} of {item.summary['n_cells']} cells empty, "
+    lines += [f"- `{row.onnx_file}`: {row.joint} {row.side} {row.action} limit, "
+              f"grid fit RMSE {row.fit_rmse_grid_nm:.3g} N m, "
+              f"{row.n_cells_filled} of {row.n_cells} cells empty, "
               "filled from the nearest non-empty cell"
-              for item in fitted]
+              for row in summary.itertuples()]
     lines += ["", "## Known limits",
               "- Limits are what the corpus shows, not maximal voluntary strength: motions that "
               "never demand high effort give low limits.",

@@ -25,12 +25,14 @@ import tempfile
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
 
+import numpy as np
 import pandas as pd
 
 from torquelimits.limits import coordinates as jc
-from torquelimits.limits import grids as lg
-from torquelimits.limits.fit import FittedLimit, fit_limit_models, resolve_limits_config
-from torquelimits.package.card import model_card, write_plots
+from torquelimits.limits.fit import fit_limit_models, resolve_limits_config
+from torquelimits.limits.stream import frame_runs
+from torquelimits.package.card import model_card
+from torquelimits.package.parts import Parts, data_statistics, read_parts, write_part
 from torquelimits.package.provenance import corpus_content_hash, file_sha256, git_state, library_versions, to_jsonable
 
 PACKAGE_FORMAT = 1
@@ -49,27 +51,21 @@ class PackageIntegrityError(PackageError):
     """A package's files do not match its manifest."""
 
 
-def write_package(directory: Path, fitted: Sequence[FittedLimit], coords: pd.DataFrame, *,
-                  name: str, version: str, limits: Mapping[str, Any],
+def write_package(directory: Path, parts: Parts, *, name: str, version: str, limits: Mapping[str, Any],
                   full_config: Mapping[str, Any], inputs: Mapping[str, Any],
-                  row_counts: Mapping[str, int], hinge_axes: pd.DataFrame,
                   created_at: str | None = None, git: Mapping[str, Any] | None = None) -> dict:
-    """Write every package file into an existing empty directory.
+    """Write every package file into an existing empty directory, from merged parts.
 
     Parameters
     ----------
     directory : Path
-    fitted : sequence of FittedLimit
-    coords : DataFrame
-        Joint coordinates (the dots of the plots).
+    parts : Parts
+        Fitted limits of every joint (:func:`torquelimits.package.parts.read_parts`).
     name, version : str
     limits, full_config : mapping
         Resolved limits config and the pipeline's full config (stored verbatim).
     inputs : mapping
         ``corpus_sha256`` and per-file input hashes.
-    row_counts : mapping
-        Filter counts from :func:`torquelimits.limits.coordinates.filter_samples`.
-    hinge_axes : DataFrame
     created_at : str, optional
         ISO time; now (UTC) by default.
     git : mapping, optional
@@ -81,27 +77,21 @@ def write_package(directory: Path, fitted: Sequence[FittedLimit], coords: pd.Dat
         The manifest written.
     """
     directory = Path(directory)
-    for item in fitted:
-        (directory / item.filename).write_bytes(item.onnx_bytes)
-    tables = [lg.grid_table(item.grid) for item in fitted]
-    grids = pd.concat([t[t["limit"] == item.limit] for t, item in zip(tables, fitted)],
-                      ignore_index=True)
-    grids.to_parquet(directory / "grids.parquet", index=False)
-    summary = pd.DataFrame([item.summary | {"onnx_file": item.filename} for item in fitted])
-    summary.to_parquet(directory / "samples_summary.parquet", index=False)
-    plot_files = write_plots(directory, fitted, coords, limits["plots"])
+    for path in parts.files:
+        shutil.copyfile(path, directory / path.name)
+    parts.grids.to_parquet(directory / "grids.parquet", index=False)
+    parts.summary.to_parquet(directory / "samples_summary.parquet", index=False)
     (directory / "MODEL_CARD.md").write_text(
-        model_card(name, version, fitted, coords, limits, full_config, inputs, hinge_axes),
-        encoding="utf-8")
-    files = sorted([item.filename for item in fitted] + plot_files
-                   + ["grids.parquet", "samples_summary.parquet", "MODEL_CARD.md"])
+        model_card(name, version, parts.summary, data_statistics(parts.runs), limits, full_config, inputs,
+                   parts.axes), encoding="utf-8")
+    files = sorted([p.name for p in parts.files] + ["grids.parquet", "samples_summary.parquet", "MODEL_CARD.md"])
     manifest = {
         "format": PACKAGE_FORMAT, "name": name, "version": version,
         "created_at": created_at or _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
         "sign_convention": jc.SIGN_CONVENTION,
-        "hinge_axes": hinge_axes.to_dict(orient="records"),
+        "hinge_axes": parts.axes.to_dict(orient="records"),
         "limits_config": limits, "config": full_config,
-        "inputs": dict(inputs), "row_counts": dict(row_counts),
+        "inputs": dict(inputs), "row_counts": dict(parts.counts),
         "files": {f: file_sha256(directory / f) for f in files},
         "versions": library_versions(),
         "git": dict(git) if git is not None else git_state(),
@@ -192,12 +182,68 @@ def publish_directory(staging: Path, destination: Path) -> str:
         shutil.rmtree(staging, ignore_errors=True)
 
 
+def package_name_version(limits: dict[str, Any], full_config: Mapping[str, Any]) -> tuple[str, str]:
+    """The package name and version (limits config, else ``model``), checked; stored into ``limits``."""
+    model = full_config.get("model", {}) or {}
+    name = limits["package_name"] or model.get("name")
+    version = limits["package_version"] or model.get("version")
+    if name is None or version is None:
+        raise PackageError("package name/version missing: set limits.package_name and "
+                           "limits.package_version, or model.name and model.version")
+    name, version = str(name), str(version)
+    if not name or "/" in name or not version or "/" in version or version.startswith("."):
+        raise PackageError(f"bad package name/version {name!r}/{version!r}")
+    limits["package_name"], limits["package_version"] = name, version
+    return name, version
+
+
+def publish_parts(part_dirs: Sequence[Path], corpus_manifests: Sequence[pd.DataFrame],
+                  limits_config: Mapping[str, Any] | None, full_config: Mapping[str, Any], *,
+                  models_root: Path | None = None, input_files: Iterable[Path] = (),
+                  created_at: str | None = None, git: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """Assemble parts (in joint-config order) into a package and publish it atomically.
+
+    Parameters as for :func:`build_and_publish`, with ``part_dirs`` the parts of every
+    modelled joint (:mod:`torquelimits.package.parts`) instead of the samples.
+
+    Returns
+    -------
+    dict
+        Receipt: ``name``, ``version``, ``path``, ``status``, ``manifest_sha256``,
+        ``corpus_sha256``.
+    """
+    limits = resolve_limits_config(limits_config)
+    name, version = package_name_version(limits, full_config)
+    parts = read_parts(part_dirs)
+    inputs = {"corpus_sha256": corpus_content_hash(corpus_manifests),
+              "samples_files": sorted(file_sha256(Path(p)) for p in input_files)}
+    if models_root is None:
+        models_root = limits["models_dir"] or Path(full_config.get("results", "results")) / "models"
+    destination = Path(models_root) / name / version
+    destination.parent.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(prefix=f".{version}.staging-", dir=destination.parent))
+    try:
+        write_package(staging, parts, name=name, version=version, limits=limits, full_config=full_config,
+                      inputs=inputs, created_at=created_at, git=git)
+        status = publish_directory(staging, destination)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+    verify_package(destination)
+    return {"name": name, "version": version, "path": str(destination), "status": status,
+            "manifest_sha256": file_sha256(destination / "manifest.json"),
+            "corpus_sha256": inputs["corpus_sha256"]}
+
+
 def build_and_publish(samples: pd.DataFrame, corpus_manifests: Sequence[pd.DataFrame],
                       limits_config: Mapping[str, Any] | None, full_config: Mapping[str, Any], *,
                       models_root: Path | None = None,
                       input_files: Iterable[Path] = (), created_at: str | None = None,
                       git: Mapping[str, Any] | None = None) -> dict[str, Any]:
-    """Whole issue-5 stage: samples -> coordinates -> grids -> networks -> package.
+    """Whole issue-5 stage in memory: samples -> coordinates -> grids -> networks -> package.
+
+    The workflow runs the same steps one model joint per job from the samples files
+    (:mod:`torquelimits.limits.stream`, ``workflow/rules/limits.smk``); this function is
+    for samples already in memory (and is the reference the streamed path is checked against).
 
     Parameters
     ----------
@@ -220,39 +266,24 @@ def build_and_publish(samples: pd.DataFrame, corpus_manifests: Sequence[pd.DataF
     Returns
     -------
     dict
-        Receipt: ``name``, ``version``, ``path``, ``status``, ``manifest_sha256``,
-        ``corpus_sha256``.
+        Receipt (see :func:`publish_parts`).
     """
     limits = resolve_limits_config(limits_config)
-    model = full_config.get("model", {}) or {}
-    name = limits["package_name"] or model.get("name")
-    version = limits["package_version"] or model.get("version")
-    if name is None or version is None:
-        raise PackageError("package name/version missing: set limits.package_name and "
-                           "limits.package_version, or model.name and model.version")
-    name, version = str(name), str(version)
-    if not name or "/" in name or not version or "/" in version or version.startswith("."):
-        raise PackageError(f"bad package name/version {name!r}/{version!r}")
-    limits["package_name"], limits["package_version"] = name, version
+    name, version = package_name_version(limits, full_config)
     coords, axes, counts = jc.joint_coordinate_table(
         samples, limits["joints"], limits["qp_status_used"], limits["pool_mirrored_sides"])
     fitted = fit_limit_models(coords, limits, version, name, axes)
-    inputs = {"corpus_sha256": corpus_content_hash(corpus_manifests),
-              "samples_files": sorted(file_sha256(Path(p)) for p in input_files)}
-    if models_root is None:
-        models_root = limits["models_dir"] or Path(full_config.get("results", "results")) / "models"
-    root = Path(models_root)
-    destination = root / name / version
-    destination.parent.mkdir(parents=True, exist_ok=True)
-    staging = Path(tempfile.mkdtemp(prefix=f".{version}.staging-", dir=destination.parent))
-    try:
-        write_package(staging, fitted, coords, name=name, version=version, limits=limits,
-                      full_config=full_config, inputs=inputs, row_counts=counts,
-                      hinge_axes=axes, created_at=created_at, git=git)
-        status = publish_directory(staging, destination)
-    finally:
-        shutil.rmtree(staging, ignore_errors=True)
-    verify_package(destination)
-    return {"name": name, "version": version, "path": str(destination), "status": status,
-            "manifest_sha256": file_sha256(destination / "manifest.json"),
-            "corpus_sha256": inputs["corpus_sha256"]}
+    runs = pd.concat([frame_runs(str(corpus), *_clip_codes(rows)) for corpus, rows
+                      in coords.groupby(coords["corpus"].astype(str), sort=True)], ignore_index=True)
+    with tempfile.TemporaryDirectory(prefix="torquelimits-part-") as tmp:
+        part = Path(tmp) / "all_joints"
+        write_part(part, fitted, coords, axes, counts, runs, limits["plots"])
+        return publish_parts([part], corpus_manifests, limits, full_config, models_root=models_root,
+                             input_files=input_files, created_at=created_at, git=git)
+
+
+def _clip_codes(rows: pd.DataFrame) -> tuple[list[str], list[str], Any, Any]:
+    """Clip names, subjects per clip, clip codes and frames of coordinate rows (for frame_runs)."""
+    codes, clips = pd.factorize(rows["clip"].astype(str))
+    _, first = np.unique(codes, return_index=True)  # codes number clips by first appearance
+    return list(clips), list(rows["subject"].astype(str).to_numpy()[first]), codes, rows["frame"].to_numpy()

@@ -1,0 +1,226 @@
+"""One model joint's coordinates straight from the samples files, without loading the rest.
+
+The limits stage runs one job per model joint (:mod:`workflow/rules/limits.smk`). Each job
+reads, from every samples file, only the row groups of its skeleton joints (the dynamics stage
+writes one row group per joint and chunk of frames, so the footer statistics say which) and
+only the columns the coordinates need, with strings as dictionary codes. Memory then grows
+with one joint's rows (about 40 bytes per row and side kept), not with the whole table.
+
+The numbers are those of :func:`torquelimits.limits.coordinates.joint_coordinate_table` on the
+same files: the same rows in the same order go through the same
+:func:`~torquelimits.limits.coordinates.scalar_coordinates`.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Iterable, Mapping, Sequence
+
+import numpy as np
+import pandas as pd
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from torquelimits.limits import coordinates as jc
+
+#: Columns a joint job reads; ``corpus`` is known from the file, ``time`` and the per-frame
+#: contact columns are not needed.
+READ_COLUMNS = ("clip", "subject", "frame", "joint", "qp_status", *jc.ROT_COLUMNS, *jc.OMEGA_COLUMNS,
+                *jc.TAU_COLUMNS)
+VALUE_COLUMNS = (*jc.ROT_COLUMNS, *jc.OMEGA_COLUMNS, *jc.TAU_COLUMNS)
+RUN_COLUMNS = ["corpus", "clip", "subject", "start", "stop"]
+
+
+@dataclass
+class JointRows:
+    """Usable rows of one skeleton joint of one corpus, in file order.
+
+    Attributes
+    ----------
+    values : (N, 9) float64, rot (rad), omega (rad/s), tau (N m) as in the samples
+    clip : (N,) int32, index into ``clips``
+    frame : (N,) int32
+    clips, subjects : list of str, per clip code: clip id and subject
+    counts : ``rows_in``, ``dropped_qp_status``, ``dropped_nan``, ``rows_kept`` (as
+        :func:`~torquelimits.limits.coordinates.filter_samples`)
+    """
+
+    values: np.ndarray
+    clip: np.ndarray
+    frame: np.ndarray
+    clips: list[str]
+    subjects: list[str]
+    counts: dict[str, int]
+
+
+def joint_row_groups(parquet: pq.ParquetFile, skeleton_joint: str) -> list[int]:
+    """Row groups of a samples file that may hold rows of ``skeleton_joint`` (by min/max statistics)."""
+    column = parquet.schema_arrow.get_field_index("joint")
+    chosen = []
+    for i in range(parquet.metadata.num_row_groups):
+        group = parquet.metadata.row_group(i)
+        if group.num_rows == 0:
+            continue
+        stats = group.column(column).statistics
+        if stats is None or not stats.has_min_max:
+            chosen.append(i)
+            continue
+        lo, hi = (v.decode() if isinstance(v, bytes) else v for v in (stats.min, stats.max))
+        if lo <= skeleton_joint <= hi:
+            chosen.append(i)
+    return chosen
+
+
+def _codes(column: pa.ChunkedArray | pa.Array) -> tuple[np.ndarray, list[str]]:
+    """Dictionary codes and dictionary of a (possibly plain) string column of one row group."""
+    array = column.combine_chunks() if isinstance(column, pa.ChunkedArray) else column
+    if not pa.types.is_dictionary(array.type):
+        array = array.dictionary_encode()
+    return array.indices.to_numpy(zero_copy_only=False), array.dictionary.to_pylist()
+
+
+def read_joint_rows(paths: Iterable[str | Path], skeleton_joint: str,
+                    qp_status_used: Iterable[str] = jc.DEFAULT_QP_STATUS_USED) -> JointRows:
+    """Read one skeleton joint's usable rows from samples files, row group by row group.
+
+    Parameters
+    ----------
+    paths : samples Parquet files of one corpus, in the order the rows are to be taken
+    skeleton_joint : str
+    qp_status_used : accepted ``qp_status`` values
+
+    Returns
+    -------
+    JointRows
+    """
+    accepted = set(qp_status_used)
+    clip_index: dict[str, int] = {}
+    clips: list[str] = []
+    subjects: list[str] = []
+    parts_values, parts_clip, parts_frame = [], [], []
+    counts = {"rows_in": 0, "dropped_qp_status": 0, "dropped_nan": 0, "rows_kept": 0}
+    for path in paths:
+        parquet = pq.ParquetFile(path, read_dictionary=["clip", "subject", "joint", "qp_status"])
+        missing = [c for c in READ_COLUMNS if c not in parquet.schema_arrow.names]
+        if missing:
+            raise jc.JointCoordinateError(f"{path}: samples table lacks columns {missing}")
+        for group in joint_row_groups(parquet, skeleton_joint):
+            table = parquet.read_row_group(group, columns=list(READ_COLUMNS))
+            joint_codes, joint_names = _codes(table.column("joint"))
+            if skeleton_joint not in joint_names:
+                continue
+            mine = joint_codes == joint_names.index(skeleton_joint)
+            status_codes, status_names = _codes(table.column("qp_status"))
+            status_ok = np.isin(status_codes, [i for i, s in enumerate(status_names) if s in accepted])[mine]
+            values = np.column_stack([table.column(c).to_numpy()[mine] for c in VALUE_COLUMNS]).astype(np.float64)
+            finite = np.isfinite(values).all(axis=1)
+            keep = status_ok & finite
+            counts["rows_in"] += int(mine.sum())
+            counts["dropped_qp_status"] += int((~status_ok).sum())
+            counts["dropped_nan"] += int((status_ok & ~finite).sum())
+            counts["rows_kept"] += int(keep.sum())
+            clip_codes, clip_names = _codes(table.column("clip"))
+            subject_codes, subject_names = _codes(table.column("subject"))
+            clip_codes, subject_codes = clip_codes[mine][keep], subject_codes[mine][keep]
+            local = np.full(len(clip_names), -1, dtype=np.int32)
+            for code in np.unique(clip_codes):
+                name = clip_names[code]
+                if name not in clip_index:
+                    clip_index[name] = len(clips)
+                    clips.append(name)
+                    subjects.append(subject_names[subject_codes[np.argmax(clip_codes == code)]])
+                local[code] = clip_index[name]
+            parts_values.append(values[keep])
+            parts_clip.append(local[clip_codes])
+            parts_frame.append(table.column("frame").to_numpy()[mine][keep].astype(np.int32))
+    if not parts_values:
+        return JointRows(np.zeros((0, 9)), np.zeros(0, np.int32), np.zeros(0, np.int32), [], [], counts)
+    return JointRows(np.concatenate(parts_values), np.concatenate(parts_clip), np.concatenate(parts_frame),
+                     clips, subjects, counts)
+
+
+def frame_runs(corpus: str, clips: Sequence[str], subjects: Sequence[str], clip: np.ndarray,
+               frame: np.ndarray) -> pd.DataFrame:
+    """Frames used, as runs of consecutive frames per clip (columns :data:`RUN_COLUMNS`, stop exclusive)."""
+    if len(clip) == 0:
+        return pd.DataFrame({c: pd.Series(dtype=object if c in ("corpus", "clip", "subject") else np.int64)
+                             for c in RUN_COLUMNS})
+    key = np.unique(np.asarray(clip, np.int64) << 32 | np.asarray(frame, np.int64))
+    c, f = key >> 32, key & 0xFFFFFFFF
+    breaks = np.flatnonzero((np.diff(c) != 0) | (np.diff(f) != 1)) + 1
+    starts = np.concatenate(([0], breaks))
+    stops = np.concatenate((breaks, [len(key)]))
+    names, subs = np.asarray(clips, dtype=object), np.asarray(subjects, dtype=object)
+    return pd.DataFrame({"corpus": corpus, "clip": names[c[starts]], "subject": subs[c[starts]],
+                         "start": f[starts], "stop": f[stops - 1] + 1})
+
+
+def merge_frame_runs(runs: pd.DataFrame) -> pd.DataFrame:
+    """Union of frame runs (e.g. of several joints): non-overlapping, sorted runs per clip."""
+    if runs.empty:
+        return runs
+    runs = runs.sort_values(["corpus", "clip", "start"], kind="stable").reset_index(drop=True)
+    same = (runs["corpus"].to_numpy()[1:] == runs["corpus"].to_numpy()[:-1]) & (
+        runs["clip"].to_numpy()[1:] == runs["clip"].to_numpy()[:-1])
+    stop = runs.groupby(["corpus", "clip"], sort=False)["stop"].cummax().to_numpy()
+    new = np.concatenate(([True], ~same | (runs["start"].to_numpy()[1:] > stop[:-1])))
+    group = np.cumsum(new) - 1
+    merged = runs.groupby(group, sort=False).agg(corpus=("corpus", "first"), clip=("clip", "first"),
+                                                 subject=("subject", "first"), start=("start", "min"),
+                                                 stop=("stop", "max"))
+    return merged.reset_index(drop=True)[RUN_COLUMNS]
+
+
+def stream_joint_coordinates(spec: jc.JointSpec, files: Mapping[str, Sequence[str | Path]],
+                             qp_status_used: Iterable[str] = jc.DEFAULT_QP_STATUS_USED,
+                             pool_mirrored_sides: bool = False,
+                             ) -> tuple[pd.DataFrame, pd.DataFrame, dict[str, int], pd.DataFrame]:
+    """Coordinates of one model joint from samples files, as :func:`joint_coordinate_table` gives them.
+
+    Parameters
+    ----------
+    spec : the model joint
+    files : corpus name -> its samples files (shard order)
+    qp_status_used, pool_mirrored_sides : as for ``joint_coordinate_table``
+
+    Returns
+    -------
+    coords : DataFrame with ``model_joint, side, kind, skeleton_joint, angle, velocity, torque``
+        (rad, rad/s, N m), rows in the order of ``joint_coordinate_table``
+    axes : hinge axes (columns :data:`~torquelimits.limits.coordinates.AXES_COLUMNS`)
+    counts : row counts (``rows_in``, ``dropped_qp_status``, ``dropped_nan``, ``rows_kept``,
+        ``dropped_singular``) over this joint's skeleton joints
+    runs : frames used (:func:`frame_runs`)
+    """
+    counts = {"rows_in": 0, "dropped_qp_status": 0, "dropped_nan": 0, "rows_kept": 0, "dropped_singular": 0}
+    parts, axis_rows, run_parts = [], [], []
+    corpora = sorted(files)
+    for side, skeleton_joint in spec.sides.items():
+        found = False
+        for corpus in corpora:
+            rows = read_joint_rows(files[corpus], skeleton_joint, qp_status_used)
+            for key, value in rows.counts.items():
+                counts[key] += value
+            if len(rows.values) == 0:
+                continue
+            found = True
+            v = rows.values
+            angle, velocity, torque, axis = jc.scalar_coordinates(
+                v[:, 0:3], v[:, 3:6], v[:, 6:9], spec.kind, f"corpus {corpus!r} joint {skeleton_joint!r}")
+            if axis is not None:
+                axis_rows.append(jc.hinge_axis_row(corpus, spec, side, axis, len(v)))
+            good = np.isfinite(velocity)
+            counts["dropped_singular"] += int((~good).sum())
+            parts.append(pd.DataFrame({
+                "model_joint": spec.name,
+                "side": jc.POOLED_SIDE if (pool_mirrored_sides and len(spec.sides) > 1) else side,
+                "kind": spec.kind, "skeleton_joint": skeleton_joint,
+                "angle": angle[good], "velocity": velocity[good], "torque": torque[good]}))
+            run_parts.append(frame_runs(corpus, rows.clips, rows.subjects, rows.clip[good], rows.frame[good]))
+        if not found:
+            raise jc.JointCoordinateError(
+                f"joint {spec.name!r} side {side!r}: skeleton joint {skeleton_joint!r} has no "
+                f"usable rows in the samples (corpora {corpora})")
+    coords = pd.concat(parts, ignore_index=True)
+    return coords, pd.DataFrame(axis_rows, columns=jc.AXES_COLUMNS), counts, merge_frame_runs(
+        pd.concat(run_parts, ignore_index=True))

@@ -1,0 +1,111 @@
+"""Package parts: the fitted limits of some joints, as a folder the package step assembles.
+
+A part holds, for the joints it covers, the ONNX files and plots (final names, copied into the
+package as they are) and the tables the package step merges: ``grids.parquet`` and
+``summary.parquet`` (rows in joint-config order), ``axes.parquet`` (hinge axes),
+``frames.parquet`` (frames used, as runs per clip) and ``counts.json`` (sample row counts).
+The limits stage writes one part per model joint, as parallel jobs; the in-memory
+:func:`torquelimits.package.publish.build_and_publish` writes one part for all joints.
+"""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import pandas as pd
+
+from torquelimits.limits import grids as lg
+from torquelimits.limits.coordinates import AXES_COLUMNS
+from torquelimits.limits.fit import FittedLimit
+from torquelimits.limits.stream import RUN_COLUMNS, merge_frame_runs
+from torquelimits.package.card import write_plots
+
+PART_TABLES = ("grids.parquet", "summary.parquet", "axes.parquet", "frames.parquet", "counts.json")
+
+
+class PartError(ValueError):
+    """A part folder is incomplete or parts disagree; the message names the folder."""
+
+
+def write_part(directory: Path, fitted: Sequence[FittedLimit], coords: pd.DataFrame, axes: pd.DataFrame,
+               counts: Mapping[str, int], runs: pd.DataFrame, plots: Mapping[str, Any]) -> None:
+    """Write a part into ``directory`` (created under a temporary name, then renamed).
+
+    Parameters
+    ----------
+    fitted : the part's fitted limits, in joint-config order
+    coords : joint coordinates of those joints (``model_joint, side, angle, velocity, torque``),
+        the dots of the plots
+    axes : hinge axes of those joints
+    counts : sample row counts over those joints' rows
+    runs : frames used (:func:`torquelimits.limits.stream.frame_runs`)
+    plots : the ``limits.plots`` config
+    """
+    directory = Path(directory)
+    tmp = directory.with_name(f".{directory.name}.tmp")
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir(parents=True)
+    for item in fitted:
+        (tmp / item.filename).write_bytes(item.onnx_bytes)
+    write_plots(tmp, fitted, coords, plots)
+    tables = [lg.grid_table(item.grid) for item in fitted]
+    pd.concat([t[t["limit"] == item.limit] for t, item in zip(tables, fitted)],
+              ignore_index=True).to_parquet(tmp / "grids.parquet", index=False)
+    pd.DataFrame([item.summary | {"onnx_file": item.filename} for item in fitted]).to_parquet(
+        tmp / "summary.parquet", index=False)
+    axes[AXES_COLUMNS].to_parquet(tmp / "axes.parquet", index=False)
+    runs[RUN_COLUMNS].to_parquet(tmp / "frames.parquet", index=False)
+    (tmp / "counts.json").write_text(json.dumps(dict(counts), sort_keys=True) + "\n", encoding="utf-8")
+    shutil.rmtree(directory, ignore_errors=True)
+    os.replace(tmp, directory)
+
+
+@dataclass
+class Parts:
+    """Merged tables of several parts (see the module docstring)."""
+
+    grids: pd.DataFrame
+    summary: pd.DataFrame
+    axes: pd.DataFrame
+    runs: pd.DataFrame
+    counts: dict[str, int]
+    files: list[Path]  # ONNX files and plots, to copy into the package
+
+
+def read_parts(directories: Sequence[Path]) -> Parts:
+    """Merge parts, in the given order (the joint-config order of their joints)."""
+    grids, summaries, axes, runs, files = [], [], [], [], []
+    counts: dict[str, int] = {}
+    names: set[str] = set()
+    for directory in map(Path, directories):
+        missing = [t for t in PART_TABLES if not (directory / t).is_file()]
+        if missing:
+            raise PartError(f"{directory}: not a complete limits part (missing {missing})")
+        grids.append(pd.read_parquet(directory / "grids.parquet"))
+        summaries.append(pd.read_parquet(directory / "summary.parquet"))
+        axes.append(pd.read_parquet(directory / "axes.parquet"))
+        runs.append(pd.read_parquet(directory / "frames.parquet"))
+        for key, value in json.loads((directory / "counts.json").read_text(encoding="utf-8")).items():
+            counts[key] = counts.get(key, 0) + int(value)
+        for path in sorted(directory.iterdir()):
+            if path.name in PART_TABLES or path.name.startswith("."):
+                continue
+            if path.name in names:
+                raise PartError(f"{directory}: {path.name} is also in another part")
+            names.add(path.name)
+            files.append(path)
+    return Parts(pd.concat(grids, ignore_index=True), pd.concat(summaries, ignore_index=True),
+                 pd.concat(axes, ignore_index=True), merge_frame_runs(pd.concat(runs, ignore_index=True)),
+                 counts, files)
+
+
+def data_statistics(runs: pd.DataFrame) -> dict[str, Any]:
+    """Corpora, clips, frames and subjects of the frames used (merged runs)."""
+    return {"corpora": sorted(runs["corpus"].unique()),
+            "n_clips": int(runs[["corpus", "clip"]].drop_duplicates().shape[0]),
+            "n_frames": int((runs["stop"] - runs["start"]).sum()),
+            "subjects": sorted(runs["subject"].astype(str).unique())}

@@ -1,0 +1,37 @@
+"""Snakemake script: one model joint's grids, networks and plots from the samples files.
+
+Wildcard ``joint``: a model joint of ``limits.joints``. Inputs: ``snakemake.input.samples``
+(every samples file). Params: ``limits`` (the ``limits`` config section), ``files`` (corpus
+name -> its samples files, shard order). Output: ``snakemake.output.part``, a folder
+(:mod:`torquelimits.package.parts`). Only this joint's row groups and columns are read
+(:func:`torquelimits.limits.stream.stream_joint_coordinates`).
+No ``from __future__`` import: Snakemake prepends a preamble to this file.
+"""
+
+import json
+import logging
+
+from torquelimits.limits.coordinates import parse_joint_config
+from torquelimits.limits.fit import fit_limit_models, resolve_limits_config
+from torquelimits.limits.stream import stream_joint_coordinates
+from torquelimits.package.parts import write_part
+from torquelimits.package.publish import package_name_version
+
+
+def main(snakemake) -> None:  # noqa: ANN001 - the object Snakemake injects
+    logging.basicConfig(filename=snakemake.log[0], level=logging.INFO, format="%(asctime)s %(message)s")
+    limits = resolve_limits_config(snakemake.params.limits)
+    name, version = package_name_version(limits, snakemake.params.config)
+    joint = snakemake.wildcards.joint
+    spec = next(s for s in parse_joint_config(limits["joints"]) if s.name == joint)
+    coords, axes, counts, runs = stream_joint_coordinates(spec, snakemake.params.files, limits["qp_status_used"],
+                                                          limits["pool_mirrored_sides"])
+    logging.info("joint %s: %s", joint, json.dumps(counts, sort_keys=True))
+    fitted = fit_limit_models(coords, {**limits, "joints": {joint: limits["joints"][joint]}}, version, name, axes)
+    write_part(snakemake.output.part, fitted, coords, axes, counts, runs, limits["plots"])
+    for item in fitted:
+        logging.info("%s: %s", item.filename, json.dumps(item.summary, sort_keys=True))
+
+
+if "snakemake" in globals():  # run by Snakemake's script directive
+    main(snakemake)  # type: ignore[name-defined]  # noqa: F821
