@@ -9,11 +9,14 @@ is a no-op, and different content under the same version is refused.
 from __future__ import annotations
 
 import json
+import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
 
 import pandas as pd
+import pyarrow.parquet as pq
 import pytest
 import yaml
 
@@ -25,10 +28,10 @@ REPO = Path(__file__).resolve().parents[1]
 SNAKEMAKE = [sys.executable, "-m", "snakemake"]
 
 
-def run_workflow(workdir: Path, *extra: str) -> subprocess.CompletedProcess:
+def run_workflow(workdir: Path, *extra: str, env: dict | None = None) -> subprocess.CompletedProcess:
     return subprocess.run([*SNAKEMAKE, "--snakefile", str(REPO / "Snakefile"), "--directory", str(workdir),
                            "--configfile", str(workdir / "config.yaml"), "--cores", "2", "--quiet", *extra],
-                          capture_output=True, text=True, timeout=1200)
+                          capture_output=True, text=True, timeout=1200, env=env)
 
 
 @pytest.fixture(scope="module")
@@ -64,6 +67,33 @@ def test_workflow_publishes_a_complete_verified_package(workflow_run):
     assert (package / "MODEL_CARD.md").is_file()
     summary = pd.read_parquet(workdir / "results" / "demo" / "clip_summary.parquet")
     assert len(summary) == 10 and (summary["frames_failed"] == 0).all()
+
+
+def test_cluster_generic_executor_reproduces_the_local_run(workflow_run, tmp_path):
+    """The remote-execution path: every job submitted (cluster-generic executor) and run as its own
+    process by tests/cluster/submit.sh, from the dynamics stage on, gives the local run's outputs."""
+    workdir, config = workflow_run
+    remote = tmp_path / "remote"
+    shutil.copytree(workdir, remote, symlinks=True, ignore=shutil.ignore_patterns(".snakemake"))
+    (remote / "config.yaml").write_text(yaml.safe_dump(config))
+    submitted = tmp_path / "submitted.txt"
+    result = run_workflow(remote, "--executor", "cluster-generic", "--cluster-generic-submit-cmd",
+                          str(REPO / "tests" / "cluster" / "submit.sh"), "--jobs", "2", "--latency-wait", "30",
+                          "--forcerun", "dynamics", env={**os.environ, "SUBMIT_LOG": str(submitted)})
+    assert result.returncode == 0, result.stderr[-4000:]
+    jobs = submitted.read_text().split("\n")[:-1]
+    rules = sorted(line.split(".")[1] for line in jobs)
+    assert rules == sorted(["dynamics"] * 2 + ["clip_summary", "limits"] + ["limits_joint"] * len(
+        resolve_limits_config(config["limits"])["joints"]))
+    assert len({line.split()[1] for line in jobs}) == len(jobs), "one process per job"
+    for shard in (0, 1):
+        name = f"results/demo/samples/shard{shard}.parquet"
+        assert pq.read_table(remote / name).equals(pq.read_table(workdir / name))
+    for part in (workdir / "results" / "limits" / "parts").iterdir():
+        for path in part.iterdir():
+            assert path.read_bytes() == (remote / "results" / "limits" / "parts" / part.name / path.name).read_bytes()
+    receipt = remote / "results" / "models" / config["model"]["name"] / f"{config['model']['version']}.receipt.json"
+    assert json.loads(receipt.read_text())["status"] == "unchanged"  # same content as the local package
 
 
 def test_rerun_is_a_no_op_and_changed_content_is_refused(workflow_run):

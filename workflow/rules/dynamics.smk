@@ -41,5 +41,7 @@ rule clip_summary:
         "../../environment.yml"
     log:
         f"{RESULTS}/logs/{{corpus}}/clip_summary.log",
+    benchmark:
+        f"{RESULTS}/benchmarks/{{corpus}}/clip_summary.tsv"
     script:
         "../scripts/clip_summary.py"

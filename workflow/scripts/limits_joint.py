@@ -11,6 +11,8 @@ No ``from __future__`` import: Snakemake prepends a preamble to this file.
 import json
 import logging
 
+import torch
+
 from torquelimits.limits.coordinates import parse_joint_config
 from torquelimits.limits.fit import fit_limit_models, resolve_limits_config
 from torquelimits.limits.stream import stream_joint_coordinates
@@ -20,6 +22,7 @@ from torquelimits.package.publish import package_name_version
 
 def main(snakemake) -> None:  # noqa: ANN001 - the object Snakemake injects
     logging.basicConfig(filename=snakemake.log[0], level=logging.INFO, format="%(asctime)s %(message)s")
+    torch.set_num_threads(1)  # one thread per job: joints run as parallel jobs, one core each
     limits = resolve_limits_config(snakemake.params.limits)
     name, version = package_name_version(limits, snakemake.params.config)
     joint = snakemake.wildcards.joint

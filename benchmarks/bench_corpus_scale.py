@@ -1,0 +1,242 @@
+"""Benchmark of the whole workflow at corpus scale (prints tables, never asserts).
+
+Generates a corpus of ``--frames`` frames in ``--clips`` clips (default 4,000,000 in 2,000:
+AMASS CMU + SFU size) from the demo motions (walk, run, jump, squat, crouch) of ``--subjects``
+subjects of varied height and mass: each distinct motion is written once as CMU-style BVH and
+hard-linked under the clip names, so the disk holds ``5 x subjects`` files while every stage
+reads, parses and processes all clips. Then for each size fraction (default 1/4, 1/2, 1) runs
+``snakemake --cores 2`` on the real Snakefile in a fresh results folder and prints
+
+* Snakemake's start-up time (a dry run: parse, validate, DAG) and the DAG size (jobs);
+* wall time of each stage (first job start to last job end, from the benchmark files),
+  the jobs' summed seconds, frames per second over the run, the largest peak RSS per job
+  (``max_rss`` of Snakemake's benchmark files) and the end-to-end wall time;
+* at the first size: the package's grids against those of the old all-in-memory limits path
+  (every modelled joint's rows loaded at once, ``build_and_publish``) on the same samples, and
+  that path's peak RSS.
+
+Body models are built once for the subjects before the timed runs (their cache is shared), so
+the sizes compare the per-frame stages. The machine is shared: run it nice'd and quote ratios.
+
+Run:  nice python benchmarks/bench_corpus_scale.py [--frames 4000000] [--clips 2000]
+      [--sizes 0.25,0.5,1] [--workdir /tmp/bench_corpus_scale]
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import os
+import resource
+import subprocess
+import sys
+import time
+from functools import partial
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import yaml
+
+REPO = Path(__file__).resolve().parents[1]
+print = partial(print, flush=True)  # noqa: A001 - progress lines appear as they are printed
+SNAKEMAKE = [sys.executable, "-m", "snakemake", "--snakefile", str(REPO / "Snakefile")]
+STAGES = {"manifest": "manifest", "body_model": "body", "dynamics": "dynamics", "clip_summary": "clip summary",
+          "limits_joint": "limits (per joint)", "limits": "package"}
+
+
+def make_subjects(n: int) -> list[tuple[str, float, float, str]]:
+    """``n`` subjects from 1.50 to 1.95 m with BMI 22 to 24.5 (within what the Anny phenotype reaches)."""
+    heights = np.linspace(1.50, 1.95, n)
+    bmis = np.linspace(22.0, 24.5, n)[np.argsort(np.sin(np.arange(n) * 2.4))]  # mixed, deterministic
+    return [(f"b{i + 1:02d}", round(float(h), 3), round(float(b * h * h), 1), "female" if i % 2 else "male")
+            for i, (h, b) in enumerate(zip(heights, bmis))]
+
+
+def write_base_motions(folder: Path, subjects: list, frames_per_clip: int) -> list[Path]:
+    """One BVH per subject and demo motion, ``frames_per_clip`` frames (+ the reference frame)."""
+    from torquelimits.demo.corpus import write_demo_corpus
+
+    if (folder / "subjects.csv").is_file():
+        return sorted(folder.glob("*.bvh"))
+    return write_demo_corpus(folder, seed=7, frame_rate=120.0, duration_s=frames_per_clip / 120.0,
+                             subjects=tuple(subjects))
+
+
+def link_corpus(folder: Path, base: list[Path], n_clips: int) -> None:
+    """``n_clips`` clip names hard-linked to the base motions, cycling over subjects and motions."""
+    folder.mkdir(parents=True, exist_ok=True)
+    for k in range(n_clips):
+        source = base[k % len(base)]
+        subject, motion = source.stem.split("_")
+        target = folder / f"{subject}_{motion}{k:05d}.bvh"
+        if not target.exists():
+            os.link(source, target)
+    (folder / "subjects.csv").write_bytes((base[0].parent / "subjects.csv").read_bytes())
+
+
+def write_config(workdir: Path, corpus: Path, shards: int, cache: Path) -> Path:
+    config = yaml.safe_load((REPO / "config.yaml").read_text())
+    config["results"] = str(workdir / "results")
+    config["corpora"][0].update(name="scale", path=str(corpus), subjects=str(corpus / "subjects.csv"), shards=shards)
+    config["body"]["cache_dir"] = str(cache)
+    config["model"]["name"] = "torquelimits-scale"
+    path = workdir / "config.yaml"
+    path.write_text(yaml.safe_dump(config, sort_keys=False))
+    return path
+
+
+def snakemake(workdir: Path, config: Path, *extra: str) -> tuple[float, subprocess.CompletedProcess]:
+    start = time.perf_counter()
+    result = subprocess.run([*SNAKEMAKE, "--directory", str(workdir), "--configfile", str(config), "--cores", "2",
+                             *extra], capture_output=True, text=True, cwd=REPO)
+    if result.returncode:
+        sys.exit(f"snakemake failed in {workdir}:\n{result.stdout[-3000:]}\n{result.stderr[-5000:]}")
+    return time.perf_counter() - start, result
+
+
+def dag_jobs(dry_run_output: str) -> int:
+    """Total job count from a dry run's job-stats table."""
+    for line in dry_run_output.splitlines():
+        parts = line.split()
+        if parts[:1] == ["total"] and len(parts) >= 2 and parts[1].isdigit():
+            return int(parts[1])
+    return -1
+
+
+def job_benchmarks(results: Path) -> pd.DataFrame:
+    """One row per job: rule, seconds, max_rss (MB), end (file mtime) from Snakemake's benchmark files."""
+    rows = []
+    for path in sorted((results / "benchmarks").rglob("*.tsv")):
+        with open(path) as f:
+            record = next(csv.DictReader(f, delimiter="\t"))
+        name = path.relative_to(results / "benchmarks").as_posix()
+        rule = ("dynamics" if "/dynamics_shard" in name else "limits_joint" if name.startswith("limits/")
+                else Path(name).stem)
+        rss = float(record["max_rss"]) if record["max_rss"] not in ("", "NA", "-") else np.nan
+        rows.append({"rule": rule, "job": name, "s": float(record["s"]), "max_rss_mb": rss,
+                     "cpu_s": float(record.get("cpu_time") or "nan"), "end": path.stat().st_mtime})
+    return pd.DataFrame(rows)
+
+
+def run_size(args, root: Path, base: list[Path], fraction: float, cache: Path) -> dict:
+    n_clips = max(1, int(round(args.clips * fraction)))
+    workdir = root / f"size_{n_clips}"
+    corpus = workdir / "corpus"
+    link_corpus(corpus, base, n_clips)
+    config = write_config(workdir, corpus, args.shards, cache)
+    startup, dry = snakemake(workdir, config, "--dry-run")
+    jobs = dag_jobs(dry.stdout + dry.stderr)
+    wall, _ = snakemake(workdir, config, "--quiet", "all")
+    bench = job_benchmarks(workdir / "results")
+    frames = int(pd.read_parquet(workdir / "results" / "scale" / "manifest.parquet")["frames"].sum())
+    return {"workdir": workdir, "config": config, "clips": n_clips, "frames": frames, "startup": startup,
+            "jobs": jobs, "wall": wall, "bench": bench}
+
+
+def print_size(run: dict) -> None:
+    bench = run["bench"]
+    print(f"\n{run['frames']:,} frames ({run['clips']} clips): end to end {run['wall']:.1f} s wall, "
+          f"{run['frames'] / run['wall']:,.0f} frames/s; start-up (dry run) {run['startup']:.1f} s; "
+          f"DAG {run['jobs']} jobs")
+    print(f"  {'stage':<20}{'jobs':>5}{'wall s':>9}{'job s (sum)':>13}{'max job s':>11}{'CPU s (sum)':>13}"
+          f"{'peak RSS MB':>13}")
+    for rule, label in STAGES.items():
+        jobs = bench[bench["rule"] == rule]
+        if jobs.empty:
+            continue
+        span = jobs["end"].max() - (jobs["end"] - jobs["s"]).min()
+        print(f"  {label:<20}{len(jobs):>5}{span:>9.1f}{jobs['s'].sum():>13.1f}{jobs['s'].max():>11.1f}"
+              f"{jobs['cpu_s'].sum():>13.1f}{jobs['max_rss_mb'].max():>13.0f}")
+    print(f"  all jobs: {bench['cpu_s'].sum():.1f} CPU s, {run['frames'] / bench['cpu_s'].sum():,.0f} frames per CPU s")
+
+
+def reference_check(run: dict) -> None:
+    """The old limits path (all modelled joints' rows in memory) on the same samples, in a subprocess."""
+    out = run["workdir"] / "reference"
+    code = f"""
+import json, resource, sys, time, pandas as pd, yaml
+from functools import partial
+from pathlib import Path
+from torquelimits.limits.coordinates import REQUIRED_COLUMNS, parse_joint_config
+from torquelimits.limits.fit import resolve_limits_config
+from torquelimits.package.publish import build_and_publish
+config = yaml.safe_load(Path({str(run['config'])!r}).read_text())
+files = sorted(Path({str(run['workdir'] / 'results' / 'scale' / 'samples')!r}).glob('shard*[0-9].parquet'),
+               key=lambda p: int(p.stem[5:]))
+joints = sorted({{j for s in parse_joint_config(resolve_limits_config(config['limits'])['joints'])
+                  for j in s.sides.values()}})
+start = time.perf_counter()
+samples = pd.concat([pd.read_parquet(p, columns=list(REQUIRED_COLUMNS), filters=[('joint', 'in', joints)])
+                     for p in files], ignore_index=True)
+manifests = [pd.read_parquet(Path(config['results']) / 'scale' / 'manifest.parquet')]
+receipt = build_and_publish(samples, manifests, config['limits'], config, models_root=Path({str(out)!r}),
+                            input_files=files)
+usage = resource.getrusage(resource.RUSAGE_SELF)
+print(json.dumps({{'path': receipt['path'], 's': time.perf_counter() - start, 'cpu_s': usage.ru_utime + usage.ru_stime,
+                  'rss_mb': resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}}))
+"""
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO)
+    if result.returncode:
+        print(f"\nold all-in-memory path failed:\n{result.stderr[-3000:]}")
+        return
+    import json
+
+    info = json.loads(result.stdout.strip().splitlines()[-1])
+    old = Path(info["path"])
+    new = run["workdir"] / "results" / "models" / "torquelimits-scale" / "0.1.0"
+    a, b = pd.read_parquet(old / "grids.parquet"), pd.read_parquet(new / "grids.parquet")
+    same = a.equals(b)
+    files = sorted(p.name for p in old.iterdir() if p.name != "manifest.json")
+    identical = [f for f in files if (new / f).is_file() and (old / f).read_bytes() == (new / f).read_bytes()]
+    print(f"\nold all-in-memory limits path on the {run['frames']:,}-frame samples: {info['s']:.1f} s, "
+          f"peak RSS {info['rss_mb']:.0f} MB (one process)")
+    print(f"  grids.parquet equal to the per-joint path's: {same} ({len(a)} cells); "
+          f"{len(identical)} of {len(files)} package files byte-identical (manifest.json differs in time and hashes only)")
+    if not same and a.shape == b.shape:
+        diff = (a["value"] - b["value"]).abs()
+        print(f"  largest grid value difference {diff.max():.3g} N m")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--frames", type=int, default=4_000_000)
+    parser.add_argument("--clips", type=int, default=2000)
+    parser.add_argument("--subjects", type=int, default=8)
+    parser.add_argument("--shards", type=int, default=2)
+    parser.add_argument("--sizes", default="0.25,0.5,1")
+    parser.add_argument("--workdir", type=Path, default=Path("/tmp/bench_corpus_scale"))
+    parser.add_argument("--no-reference", action="store_true", help="skip the old all-in-memory comparison")
+    args = parser.parse_args()
+    os.environ["PYTHONPATH"] = f"{REPO / 'src'}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"
+    root = args.workdir
+    root.mkdir(parents=True, exist_ok=True)
+    frames_per_clip = args.frames // args.clips
+    subjects = make_subjects(args.subjects)
+    start = time.perf_counter()
+    base = write_base_motions(root / f"base_{frames_per_clip}", subjects, frames_per_clip)
+    print(f"base motions: {len(base)} BVH files of {frames_per_clip} frames ({len(subjects)} subjects x 5 motions), "
+          f"{time.perf_counter() - start:.1f} s")
+    cache = root / "body_cache"
+    warm = root / "warm"
+    link_corpus(warm / "corpus", base, len(base))
+    config = write_config(warm, warm / "corpus", 1, cache)
+    seconds, _ = snakemake(warm, config, "--quiet", "all", "--", str(warm / "results" / "scale" / "body" / "segments.parquet"))
+    print(f"body models of {len(subjects)} subjects (built once, cached for the timed runs): {seconds:.1f} s")
+    runs = []
+    for fraction in (float(f) for f in args.sizes.split(",")):
+        runs.append(run_size(args, root, base, fraction, cache))
+        print_size(runs[-1])
+        if len(runs) == 1 and not args.no_reference:
+            reference_check(runs[0])
+    if len(runs) > 1:
+        print("\nscaling against the first size:")
+        print(f"  {'frames':>12}{'frames ratio':>14}{'wall ratio':>12}{'wall s':>9}")
+        for run in runs:
+            print(f"  {run['frames']:>12,}{run['frames'] / runs[0]['frames']:>14.2f}"
+                  f"{run['wall'] / runs[0]['wall']:>12.2f}{run['wall']:>9.1f}")
+    print(f"\nbenchmark process peak RSS {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MB")
+
+
+if __name__ == "__main__":
+    main()
