@@ -1,5 +1,6 @@
 # torquelimits: joint torque limits from motion capture (Xie et al. 2023, Section 4).
-# Run from the repository root: `snakemake --cores 2`. Settings: config.yaml (schema below).
+# Run from the repository root: `snakemake --cores 2`. Settings: config.yaml; every key and its
+# default: src/torquelimits/core/config.schema.yaml (validation fills the defaults in).
 from snakemake.utils import min_version, validate
 
 min_version("9.0")
@@ -8,7 +9,7 @@ min_version("9.0")
 configfile: "config.yaml"
 
 
-validate(config, "workflow/schemas/config.schema.yaml")
+validate(config, "src/torquelimits/core/config.schema.yaml")
 
 
 include: "workflow/rules/common.smk"

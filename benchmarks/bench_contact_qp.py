@@ -33,10 +33,8 @@ from scipy.optimize import nnls
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "src"))
 
+from torquelimits.core.config import config_section  # noqa: E402
 from torquelimits.dynamics.qp import (  # noqa: E402
-    DEFAULT_EPS,
-    DEFAULT_FORCE_TOL,
-    DEFAULT_INFEASIBLE_RTOL,
     solve_contact_forces,
     solve_group,
     mapped_qp_function,
@@ -50,6 +48,9 @@ SETTINGS = {
     "osqp-1e-6-polish": ("osqp", {"osqp": {"eps_abs": 1e-6, "eps_rel": 1e-6, "polish": True}}),
     "osqp-tight(module default)": ("osqp", None),
 }
+
+_QP = config_section("qp")
+DEFAULT_EPS, DEFAULT_FORCE_TOL, DEFAULT_INFEASIBLE_RTOL = _QP["eps"], _QP["force_tol"], _QP["infeasible_rtol"]
 
 
 def make_problems(seed: int, n_frames: int, n_contacts: int):

@@ -32,7 +32,8 @@ import pandas as pd
 
 from torquelimits.body.anny import anny_body_mesh, fit_anny_phenotype
 from torquelimits.body.segments import CMU_ANNY_SEGMENT_MAP, build_body_model, read_body_table, write_body_table
-from torquelimits.dynamics.qp import DEFAULT_EPS, DEFAULT_SOLVER_OPTIONS, solve_group, mapped_qp_function
+from torquelimits.core.config import config_section
+from torquelimits.dynamics.qp import DEFAULT_SOLVER_OPTIONS, solve_group, mapped_qp_function
 from torquelimits.dynamics.contacts import contact_jacobian, pyramid_basis
 from torquelimits.ingest.corpus import read_clip
 from torquelimits.demo.corpus import write_demo_corpus
@@ -45,6 +46,8 @@ from bench_contact_qp import reference  # noqa: E402  (the exact NNLS reference)
 CORPUS = {"name": "bench", "format": "bvh", "length_unit": 0.056444, "up_axis": "y", "drop_first_frame": "auto"}
 STEPS = ("read", "kinematics", "contacts", "rnea", "qp", "table", "write")
 
+EPS = config_section("qp")["eps"]
+
 
 def peak_rss_mib() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
@@ -53,7 +56,7 @@ def peak_rss_mib() -> float:
 def build_corpus(folder: Path, n_frames: int, clip_seconds: float) -> tuple[pd.DataFrame, Path]:
     """Demo clips as BVH, a manifest listing them until ``n_frames``, and their bodies."""
     paths, models = [], []
-    for path in write_demo_corpus(folder, duration_s=clip_seconds):
+    for path in write_demo_corpus(folder, seed=0, duration_s=clip_seconds):
         motion = read_clip(path, CORPUS)
         paths.append((path, motion.subject, motion.n_frames))
     for subject in pd.read_csv(folder / "subjects.csv").itertuples():
@@ -75,7 +78,7 @@ def build_corpus(folder: Path, n_frames: int, clip_seconds: float) -> tuple[pd.D
 
 def run_shard(manifest: pd.DataFrame, body_path: Path, out: Path, threads: int) -> tuple[dict, float]:
     timings: dict[str, float] = {}
-    settings = DynamicsSettings(threads=threads)
+    settings = DynamicsSettings.from_config({}, threads=threads)
     start = time.perf_counter()
     process_shard(manifest, CORPUS, read_body_table(body_path), settings, str(out), timings=timings)
     return timings, time.perf_counter() - start
@@ -140,7 +143,7 @@ def qp_slice(manifest: pd.DataFrame, body_path: Path, n_slice: int = 400) -> Non
     basis = pyramid_basis(1.0, 4)
     for row in manifest.drop_duplicates("path").itertuples():
         motion = read_clip(row.path, CORPUS, subject=row.subject)
-        result = clip_dynamics(motion, bodies[row.subject], DynamicsSettings())
+        result = clip_dynamics(motion, bodies[row.subject], DynamicsSettings.from_config({}, threads=2))
         body = bodies[row.subject]
         free = rnea(motion.skeleton.parents, motion.skeleton.offsets, body.mass, body.com, body.inertia,
                     result.kinematics)
@@ -153,14 +156,14 @@ def qp_slice(manifest: pd.DataFrame, body_path: Path, n_slice: int = 400) -> Non
     jacobian, wrench = np.array(jacobians[:n_slice]), np.array(wrenches[:n_slice])
     n = len(wrench)
     print(f"\nQP on {n} corpus frames with 4 active contacts:")
-    single = mapped_qp_function(4, basis, DEFAULT_EPS, "osqp", {"osqp": {}}, 1, 1)
+    single = mapped_qp_function(4, basis, EPS, "osqp", {"osqp": {}}, 1, 1)
     start = time.perf_counter()
     for t in range(n):
         single(jacobian[t], wrench[t])
     naive = (time.perf_counter() - start) / n
-    solve_group(jacobian, wrench, 4, basis, DEFAULT_EPS, "daqp", None, 1024, 2)  # build outside the timing
+    solve_group(jacobian, wrench, 4, basis, EPS, "daqp", None, 1024, 2)  # build outside the timing
     start = time.perf_counter()
-    solve_group(jacobian, wrench, 4, basis, DEFAULT_EPS, "daqp", None, 1024, 2)
+    solve_group(jacobian, wrench, 4, basis, EPS, "daqp", None, 1024, 2)
     mapped = (time.perf_counter() - start) / n
     print(f"  naive (one Python call per frame, OSQP defaults) {naive * 1e6:.1f} µs/frame; mapped daqp "
           f"{mapped * 1e6:.1f} µs/frame; ratio {naive / mapped:.1f}x")
@@ -168,10 +171,10 @@ def qp_slice(manifest: pd.DataFrame, body_path: Path, n_slice: int = 400) -> Non
     settings = {f"{name} (module default)": (name, None) for name in DEFAULT_SOLVER_OPTIONS}
     settings["osqp (its own defaults)"] = ("osqp", {"osqp": {}})
     for label, (solver, options) in settings.items():
-        lam, _, _ = solve_group(jacobian, wrench, 4, basis, DEFAULT_EPS, solver, options, 1024, 2)
+        lam, _, _ = solve_group(jacobian, wrench, 4, basis, EPS, solver, options, 1024, 2)
         lam = np.maximum(lam, 0.0)
         residual = wrench - np.einsum("tij,tj->ti", jacobian, lam)
-        objective = (residual ** 2).sum(1) + DEFAULT_EPS * (lam ** 2).sum(1)
+        objective = (residual ** 2).sum(1) + EPS * (lam ** 2).sum(1)
         force_error = np.abs(np.einsum("ik,tck->tci", basis.directions, (lam - ref_lam).reshape(n, 4, 5))).max()
         print(f"  {label:<28} max rel objective error {np.max(np.abs(objective - ref_objective) / ref_objective):.1e}, "
               f"max force error {force_error:.1e} N")

@@ -26,7 +26,8 @@ from scipy.spatial.transform import Rotation
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 
-from torquelimits.dynamics.kinematics import DEFAULT_CUTOFF_HZ, joint_kinematics  # noqa: E402
+from torquelimits.core.config import config_section  # noqa: E402
+from torquelimits.dynamics.kinematics import joint_kinematics  # noqa: E402
 from torquelimits.dynamics.rnea import external_generalized_forces, rnea  # noqa: E402
 
 CMU_PARENTS = np.array(
@@ -85,7 +86,7 @@ def main() -> None:
 
     for _ in range(n_clips):
         root, quat = synthetic_clip(rng, args.clip_frames, n_joints)
-        kin = timed("kinematics", joint_kinematics, root, quat, RATE, DEFAULT_CUTOFF_HZ)
+        kin = timed("kinematics", joint_kinematics, root, quat, RATE, config_section("dynamics")["cutoff_hz"])
         forces = np.tile([0.0, 0.0, 200.0], (args.clip_frames, FEET.size, 1))
         points = kin.root_position[:, None] + foot_points
         free = timed("rnea_free", rnea, CMU_PARENTS, offsets, mass, com, inertia, kin, gravity)

@@ -27,7 +27,7 @@ from torquelimits.body.subjects import SubjectInfo, build_subject_model
 p = str(SHARED / 'mocap/cmu/02_01.bvh')
 body, _ = build_subject_model("02", p, {"name": "cmu", "format": "bvh", "length_unit": 0.0254/0.45, "up_axis": "y"}, {"density": 985.0}, info=SubjectInfo(height=1.75, gender=0.0))
 m = read_bvh(p, length_unit=0.0254/0.45)
-r = clip_dynamics(m, body, DynamicsSettings())
+r = clip_dynamics(m, body, DynamicsSettings.from_config({}, threads=2))
 s = samples_table(m, r, "cmu").to_pandas()
 row = pd.read_csv(SHARED / 'reference/anderson2007_table3.csv').query("joint=='knee' and direction=='extension' and sex=='male' and age_group=='18-25'").iloc[0]
 for j in ['LeftLeg', 'RightLeg']:

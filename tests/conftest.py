@@ -50,4 +50,4 @@ def cmu_walk_dynamics(cmu_walk, cmu_walk_body):
     from torquelimits.dynamics.shard import DynamicsSettings, clip_dynamics
 
     motion = read_bvh(cmu_walk, length_unit=0.0254 / 0.45)
-    return motion, cmu_walk_body, clip_dynamics(motion, cmu_walk_body, DynamicsSettings())
+    return motion, cmu_walk_body, clip_dynamics(motion, cmu_walk_body, DynamicsSettings.from_config({}, threads=2))

@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 from scipy.optimize import nnls
 
+from torquelimits.core.config import config_section
 from torquelimits.dynamics.qp import (
-    DEFAULT_FORCE_TOL,
     ContactQPError,
     expand_reduced,
     mapped_qp_function,
@@ -24,6 +24,8 @@ from torquelimits.dynamics.contacts import contact_jacobian, pyramid_basis
 
 EPS = 1e-4
 GRAVITY = 9.81
+
+FORCE_TOL = config_section("qp")["force_tol"]
 
 
 def _edge_matrix(mu: float, sides: int) -> np.ndarray:
@@ -177,7 +179,7 @@ def _solve(wrench, points, root, active, formulation: str, **options):
     """``solve_contact_forces`` with the QP formulation chosen explicitly."""
     settings = dict(
         mu=1.0, sides=4, eps=EPS, solver="daqp", solver_options=None, batch=1024, threads=2,
-        force_tol=DEFAULT_FORCE_TOL, infeasible_rtol=0.1,
+        force_tol=FORCE_TOL, infeasible_rtol=0.1,
     )
     settings.update(options)
     return solve_contact_forces(
@@ -201,7 +203,7 @@ def test_loose_solver_output_is_never_passed_off_as_ok(formulation: str) -> None
     # Accepted frames are within the certified bound; all others are NaN, not numbers.
     # (Measured: general 1 of 99 frames accepted, bound 3e-3 N; reduced 8, bounds <= 0.099 N.)
     assert np.all(error[accepted] <= solution.force_error_bound[accepted] + 1e-9)
-    assert np.all(solution.force_error_bound[accepted] <= DEFAULT_FORCE_TOL)
+    assert np.all(solution.force_error_bound[accepted] <= FORCE_TOL)
     failed = solution.status == "failed"
     assert failed.sum() > 0.5 * active.any(axis=1).sum()
     assert np.all(np.isnan(solution.forces[failed])) and np.all(np.isnan(solution.residual[failed]))

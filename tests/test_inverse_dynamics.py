@@ -54,7 +54,7 @@ def still_motion(skeleton: Skeleton, n_frames: int = 120) -> Motion:
 def test_standing_still_ground_force_is_weight_and_torques_are_static_gravity_torques():
     skeleton, body = standing_body()
     motion = still_motion(skeleton)
-    result = clip_dynamics(motion, body, DynamicsSettings())
+    result = clip_dynamics(motion, body, DynamicsSettings.from_config({}, threads=2))
     assert np.all(result.status == "ok")
     assert result.active.all(), "all eight sole points are on the ground and still"
     weight = body.total_mass * G
@@ -84,7 +84,7 @@ def test_clips_solved_together_equal_clips_solved_alone():
     t = np.arange(150) / 120.0
     bob = Motion(skeleton, still_motion(skeleton, 150).root_position + np.c_[0 * t, 0 * t, 0.02 * np.sin(4 * t)],
                  still_motion(skeleton, 150).rotations, 120.0, "bob", "s", "bob.bvh")
-    settings = DynamicsSettings()
+    settings = DynamicsSettings.from_config({}, threads=2)
     together = solve_dynamics([clip_contacts(m, body, settings) for m in (still, bob)], body, settings)
     for motion, joint in zip((still, bob), together):
         alone = clip_dynamics(motion, body, settings)
@@ -107,7 +107,7 @@ def test_skeleton_without_feet_is_a_clear_error():
     footless = Skeleton(names, skeleton.parents, skeleton.offsets, skeleton.end_offsets)
     body = BodyModel(names, body.parents, body.mass, body.com, body.inertia, {}, body.total_mass, 1.6, "s")
     with pytest.raises(MotionError, match="still.bvh: skeleton has no foot segment"):
-        clip_dynamics(still_motion(footless), body, DynamicsSettings())
+        clip_dynamics(still_motion(footless), body, DynamicsSettings.from_config({}, threads=2))
 
 
 def test_too_short_clip_and_nan_frames_are_rejected_not_nan_torques(tmp_path):
@@ -130,7 +130,7 @@ def test_too_short_clip_and_nan_frames_are_rejected_not_nan_torques(tmp_path):
                              "path": [str(tmp_path / f"{c}.bvh") for c in ("s_good", "s_short", "s_nan")],
                              "subject": ["s", "s", "s"]})
     out = tmp_path / "samples.parquet"
-    summaries, rejected = process_shard(manifest, corpus, {"s": body}, DynamicsSettings(), str(out))
+    summaries, rejected = process_shard(manifest, corpus, {"s": body}, DynamicsSettings.from_config({}, threads=2), str(out))
     assert list(summaries["clip"]) == ["s_good"]
     reasons = dict(zip(rejected["clip_id"], rejected["reason"]))
     assert "s_short.bvh" in reasons["s_short"] and "frames" in reasons["s_short"]
@@ -138,7 +138,7 @@ def test_too_short_clip_and_nan_frames_are_rejected_not_nan_torques(tmp_path):
     samples = pd.read_parquet(out)
     assert len(samples) == 120 * 7 and np.isfinite(samples[["tau_x", "tau_y", "tau_z"]].to_numpy()).all()
     with pytest.raises(MotionError):
-        process_shard(manifest, corpus, {"s": body}, DynamicsSettings(), str(out), strict=True)
+        process_shard(manifest, corpus, {"s": body}, DynamicsSettings.from_config({}, threads=2), str(out), strict=True)
 
 
 def test_cmu_walk_mean_vertical_ground_force_is_body_weight(cmu_walk_dynamics):

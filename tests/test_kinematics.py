@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from torquelimits.core.config import config_section
 from torquelimits.dynamics.kinematics import (
-    DEFAULT_CUTOFF_HZ,
     ClipTooShortError,
     KinematicsError,
     filter_rotations,
@@ -27,6 +27,8 @@ from torquelimits.core.rotations import (
 
 RATE = 120.0
 SHARED = Path(__file__).resolve().parents[2] / "shared"
+
+CUTOFF_HZ = config_section("dynamics")["cutoff_hz"]
 
 
 def _axis_angle_quaternions(axes: np.ndarray, angles: np.ndarray) -> np.ndarray:
@@ -134,7 +136,7 @@ def test_sinusoidal_rotation_matches_analytic_derivatives() -> None:
     assert np.all(err_w[[0, -1]] <= 1.1 * h**2 / 3 * amplitude * w**3)
     assert np.all(err_a[[0, -1]] <= 1.1 * h * amplitude * w**3)
 
-    filtered = joint_kinematics(np.zeros((n_frames, 3)), q, RATE, cutoff_hz=DEFAULT_CUTOFF_HZ)
+    filtered = joint_kinematics(np.zeros((n_frames, 3)), q, RATE, cutoff_hz=CUTOFF_HZ)
     # Motions of 0.5-1.5 Hz under a 6 Hz 4th-order zero-lag low-pass: the fundamental loses
     # < 0.2 %; the chart correction keeps the harmonics of the quaternion embedding. Budget in
     # the interior: 0.4 % of each joint's peak (measured 0.15 %; 1.1 % without the correction).
@@ -206,7 +208,7 @@ def test_filter_rotations_is_unit_and_smooths_noise() -> None:
 def test_bad_input_raises_clear_errors() -> None:
     identity = np.tile([0.0, 0.0, 0.0, 1.0], (40, 3, 1))
     root = np.zeros((40, 3))
-    need = minimum_frames(RATE, DEFAULT_CUTOFF_HZ)
+    need = minimum_frames(RATE, CUTOFF_HZ)
     assert need == 21  # one 6 Hz period of padding at 120 Hz, plus one frame
     with pytest.raises(ClipTooShortError, match="needs at least 21"):
         joint_kinematics(root[:20], identity[:20], RATE)

@@ -52,13 +52,14 @@ def _samples(n: int = 4000) -> pd.DataFrame:
     return pd.concat(parts, ignore_index=True)
 
 
-def _run_script(tmp: Path, limits: dict, tag: str) -> dict:
+def _run_script(tmp: Path, limits: dict, tag: str, **config) -> dict:
     """Run workflow/scripts/build_limits.py as Snakemake would, with an injected ``snakemake``."""
     receipt = tmp / f"receipt_{tag}.json"
+    config = {"limits": limits, "body": {"density": 1000}, **config}
     snakemake = SimpleNamespace(
         input=SimpleNamespace(samples=[str(tmp / "samples.parquet")],
                               manifests=[str(tmp / "manifest.parquet")]),
-        params=SimpleNamespace(limits=limits, config={"limits": limits, "body": {"density": 1000}}),
+        params=SimpleNamespace(limits=limits, config=config),
         output=SimpleNamespace(receipt=str(receipt)), log=[str(tmp / "limits.log")])
     runpy.run_path(str(SCRIPT), init_globals={"snakemake": snakemake})
     return json.loads(receipt.read_text())
@@ -92,7 +93,8 @@ def test_package_contents_and_hashes(published):
     # Corpus hash over sorted (clip_id, sha256), computed independently.
     text = "".join(f"{c}\t{s}\n" for c, s in sorted([("c1", "a" * 64), ("c2", "b" * 64)]))
     assert manifest["inputs"]["corpus_sha256"] == hashlib.sha256(text.encode()).hexdigest()
-    assert manifest["config"]["body"] == {"density": 1000}
+    assert manifest["config"]["body"]["density"] == 1000  # the config, completed from the schema
+    assert manifest["content_config"]["body"] == {"density": 1000, "voxel_size": 0.004}
     assert manifest["limits_config"]["grid"]["angle_bins"] == 8
     assert manifest["row_counts"]["dropped_qp_status"] == 3 * 80
     assert {"numpy", "torch", "onnx"} <= set(manifest["versions"])
@@ -146,6 +148,18 @@ def test_identical_rerun_is_a_no_op_and_different_content_is_refused(published):
     assert [p.name for p in package.parent.iterdir()] == ["1.0.0"]  # no staging left behind
 
 
+def test_identity_is_the_content_config_not_output_paths(published):
+    tmp, limits, _, package = published
+    before = (package / "manifest.json").read_bytes()
+    moved = _run_script(tmp, limits, "moved", results=str(tmp / "elsewhere"),
+                        body={"density": 1000, "cache_dir": str(tmp / "other_cache"), "anny_data_dir": "/x"})
+    assert moved["status"] == "unchanged"
+    # Same samples, but a different body density: a different package under the same version.
+    with pytest.raises(mp.PackageVersionConflict, match="content_config"):
+        _run_script(tmp, limits, "denser", body={"density": 1100})
+    assert (package / "manifest.json").read_bytes() == before
+
+
 def test_verify_detects_tampering(published, tmp_path):
     _, _, _, package = published
     copy = tmp_path / "copy"
@@ -163,7 +177,7 @@ def test_verify_detects_tampering(published, tmp_path):
 
 
 def test_config_errors_are_clear():
-    with pytest.raises(ValueError, match="unknown key 'gird'"):
+    with pytest.raises(ValueError, match="unknown key limits.gird"):
         mp.resolve_limits_config({"gird": {}})
     with pytest.raises(ValueError, match="grid.bins"):
         mp.resolve_limits_config({"grid": {"bins": 3}})
@@ -195,9 +209,10 @@ def test_name_and_version_fall_back_to_the_model_config(tmp_path):
     limits["joints"] = {"hip": JOINTS["hip"]}
     samples = _samples(1500)
     manifests = [pd.DataFrame({"clip_id": ["c1"], "sha256": ["a" * 64]})]
-    with pytest.raises(ValueError, match="model.name"):
-        mp.build_and_publish(samples, manifests, limits, {"results": str(tmp_path)})
+    # Without a model section the schema's defaults name it.
+    receipt = mp.build_and_publish(samples, manifests, limits, {"results": str(tmp_path)})
+    assert Path(receipt["path"]) == tmp_path / "models" / "torquelimits-demo" / "0.1.0"
     receipt = mp.build_and_publish(samples, manifests, limits,
-                                   {"results": str(tmp_path), "model": {"name": "m", "version": "2"}})
-    assert Path(receipt["path"]) == tmp_path / "models" / "m" / "2"
-    assert mp.verify_package(Path(receipt["path"]))["limits_config"]["package_version"] == "2"
+                                   {"results": str(tmp_path), "model": {"name": "m", "version": "2.0.0"}})
+    assert Path(receipt["path"]) == tmp_path / "models" / "m" / "2.0.0"
+    assert mp.verify_package(Path(receipt["path"]))["limits_config"]["package_version"] == "2.0.0"

@@ -35,9 +35,9 @@ def run_workflow(workdir: Path, *extra: str) -> subprocess.CompletedProcess:
 def workflow_run(tmp_path_factory):
     workdir = tmp_path_factory.mktemp("workflow")
     config = yaml.safe_load((REPO / "config.yaml").read_text())
-    config["demo"]["duration_s"] = 4.0
-    config["limits"]["training"].update(max_epochs=3, samples_per_cell=20)
-    config["body"]["cache_dir"] = str(workdir / "cache")
+    config.setdefault("demo", {})["duration_s"] = 4.0
+    config.setdefault("limits", {}).setdefault("training", {}).update(max_epochs=3, samples_per_cell=20)
+    config.setdefault("body", {})["cache_dir"] = str(workdir / "cache")
     (workdir / "config.yaml").write_text(yaml.safe_dump(config))
     result = run_workflow(workdir)
     assert result.returncode == 0, result.stderr[-4000:]
@@ -85,7 +85,7 @@ def test_rerun_is_a_no_op_and_changed_content_is_refused(workflow_run):
 
 def test_invalid_config_names_the_bad_key(tmp_path):
     config = yaml.safe_load((REPO / "config.yaml").read_text())
-    config["qp"]["solver"] = "cvxpy"
+    config.setdefault("qp", {})["solver"] = "cvxpy"
     (tmp_path / "config.yaml").write_text(yaml.safe_dump(config))
     result = run_workflow(tmp_path, "-n")
     assert result.returncode != 0

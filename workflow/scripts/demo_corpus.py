@@ -6,7 +6,6 @@ from torquelimits.demo.corpus import write_demo_corpus
 
 logging.basicConfig(filename=snakemake.log[0], level=logging.INFO, format="%(asctime)s %(message)s")
 demo = snakemake.params.demo
-paths = write_demo_corpus(snakemake.output.corpus, seed=int(demo.get("seed", 0)),
-                          frame_rate=float(demo.get("frame_rate", 120.0)),
-                          duration_s=float(demo.get("duration_s", 6.0)))
+paths = write_demo_corpus(snakemake.output.corpus, seed=demo["seed"], frame_rate=demo["frame_rate"],
+                          duration_s=demo["duration_s"])
 logging.info("demo corpus: %d clips written to %s", len(paths), snakemake.output.corpus)

@@ -11,8 +11,8 @@ logging.basicConfig(filename=snakemake.log[0], level=logging.INFO, format="%(asc
 shard = int(snakemake.wildcards.shard)
 manifest = pd.read_parquet(snakemake.input.manifest)
 settings = DynamicsSettings.from_config(
-    {"dynamics": snakemake.params.dynamics, "contacts": snakemake.params.contacts,
-     "qp": {**snakemake.params.qp, "threads": snakemake.threads}})
+    {"dynamics": snakemake.params.dynamics, "contacts": snakemake.params.contacts, "qp": snakemake.params.qp},
+    threads=snakemake.threads)
 summaries, rejected = process_shard(manifest[manifest["shard"] == shard], snakemake.params.corpus,
                                     read_body_table(snakemake.input.body), settings, snakemake.output.samples,
                                     strict=snakemake.params.strict, log=logging.info)

@@ -24,13 +24,11 @@ from torquelimits.body.mass_properties import (
     linear_transform,
     voxel_mass_properties,
 )
+from torquelimits.core.config import config_section
 from torquelimits.core.motion import Skeleton, rest_pose
 
-#: Default tissue density, kg/m³ (the paper's value, config key ``density``).
-DEFAULT_DENSITY = 985.0
-#: Default voxel edge for the interior partition, m (config key ``voxel_size``): 4 mm puts
-#: 4-5 voxels across a finger and keeps a whole body at about 1e6 voxels (a few seconds).
-DEFAULT_VOXEL_SIZE = 0.004
+#: Keyword defaults: the config schema's ``body`` section (density kg/m³, voxel_size m).
+_BODY = config_section("body")
 
 
 class BodyModelError(ValueError):
@@ -104,7 +102,7 @@ class BodyModel:
     subject: str = ""
     volume: np.ndarray = field(default_factory=lambda: np.zeros(0))
     length_ratio: np.ndarray = field(default_factory=lambda: np.zeros(0))
-    density: float = DEFAULT_DENSITY
+    density: float = _BODY["density"]
 
     @property
     def bmi(self) -> float:
@@ -154,8 +152,8 @@ def segment_faces(faces: np.ndarray, weights: np.ndarray) -> np.ndarray:
     return np.asarray(weights)[np.asarray(faces)].sum(axis=1).argmax(axis=1)
 
 
-def segment_mass_properties(mesh: BodyMesh, density: float = DEFAULT_DENSITY,
-                            voxel_size: float = DEFAULT_VOXEL_SIZE
+def segment_mass_properties(mesh: BodyMesh, density: float = _BODY["density"],
+                            voxel_size: float = _BODY["voxel_size"]
                             ) -> tuple[list[MassProperties], float]:
     """Mass properties of every mesh segment, in the mesh frame.
 
@@ -243,13 +241,13 @@ def build_body_model(
     mesh: BodyMesh,
     skeleton: Skeleton,
     segment_map: Mapping[str, Sequence[str]],
-    density: float = DEFAULT_DENSITY,
+    density: float = _BODY["density"],
     subject: str = "",
     contact_segments: Mapping[str, str] | None = None,
     lateral_pair: tuple[str, str] | None = ("LeftUpLeg", "RightUpLeg"),
     min_bone_length: float = 0.01,
     max_stretch: float = 1.5,
-    voxel_size: float = DEFAULT_VOXEL_SIZE,
+    voxel_size: float = _BODY["voxel_size"],
     level_segments: Sequence[str] | None = None,
 ) -> tuple[BodyModel, pd.DataFrame]:
     """Rigid-body model of ``skeleton`` from a closed skinned ``mesh``.

@@ -24,14 +24,13 @@ import pandas as pd
 
 from torquelimits.body.segments import (
     CMU_ANNY_SEGMENT_MAP,
-    DEFAULT_DENSITY,
-    DEFAULT_VOXEL_SIZE,
     BodyMesh,
     BodyModel,
     BodyModelError,
     build_body_model,
 )
 from torquelimits.body.smpl import smpl_body_mesh
+from torquelimits.core.config import config_section, corpus_config
 from torquelimits.core.motion import MotionError, Skeleton
 from torquelimits.ingest.corpus import read_clip
 from torquelimits.ingest.smpl_model import SMPLModelError, load_smpl_model
@@ -159,10 +158,10 @@ def _anny_body(skeleton: Skeleton, info: SubjectInfo, body_config: Mapping[str, 
                ) -> tuple[BodyMesh, dict[str, float]]:
     from torquelimits.body.anny import anny_body_mesh, fit_anny_phenotype
 
-    anny_data_dir = body_config.get("anny_data_dir")
+    anny_data_dir = body_config["anny_data_dir"]
     phenotype = fit_anny_phenotype(skeleton, height=info.height, mass=info.mass, gender=info.gender,
                                    density=density, anny_data_dir=anny_data_dir)
-    return anny_body_mesh(phenotype, body_config.get("cache_dir"), anny_data_dir), phenotype
+    return anny_body_mesh(phenotype, body_config["cache_dir"], anny_data_dir), phenotype
 
 
 def _smpl_body(skeleton: Skeleton, betas: np.ndarray, model_path: str, clip: str) -> BodyMesh:
@@ -186,7 +185,8 @@ def build_subject_model(subject: str, clip_path: str, corpus: Mapping[str, Any],
     subject : str
     clip_path : str, a clip of the subject, read with :func:`torquelimits.ingest.corpus.read_clip`
     corpus : corpus config entry (format, length_unit, up_axis, body_model, ...)
-    body_config : the ``body`` config (density kg/m³, cache_dir, anny_data_dir, voxel_size m)
+    body_config : the ``body`` config section (density kg/m³, cache_dir, anny_data_dir, voxel_size m);
+        missing keys take the schema's defaults
     info : SubjectInfo from the subjects table (BVH corpora only; AMASS bodies come from betas)
     clip_id : str, for messages
 
@@ -195,11 +195,11 @@ def build_subject_model(subject: str, clip_path: str, corpus: Mapping[str, Any],
     BodyModelError
         Naming the subject and the file when the body cannot be built.
     """
-    density = float(body_config.get("density", DEFAULT_DENSITY))
-    voxel_size = float(body_config.get("voxel_size", DEFAULT_VOXEL_SIZE))
-    fmt = corpus.get("format", "bvh")
+    body_config = config_section("body", dict(body_config))
+    corpus = corpus_config(corpus)
+    density, voxel_size, fmt = float(body_config["density"]), float(body_config["voxel_size"]), corpus["format"]
     try:
-        motion = read_clip(clip_path, dict(corpus), clip_id=clip_id, subject=subject)
+        motion = read_clip(clip_path, corpus, clip_id=clip_id, subject=subject)
         skeleton = motion.skeleton
         if fmt == "amass":
             if "betas" not in motion.meta:
@@ -237,15 +237,16 @@ def build_subject_models(manifest: pd.DataFrame, corpus: Mapping[str, Any], body
     ----------
     manifest : DataFrame with at least clip_id, path, subject (the corpus manifest)
     corpus : corpus config entry; its ``subjects`` CSV (or null) gives height_m, mass_kg, gender
-    body_config : the ``body`` config: density (kg/m³, default 985), cache_dir, anny_data_dir,
-        voxel_size (m, default 0.004)
+    body_config : the ``body`` config section (density kg/m³, cache_dir, anny_data_dir, voxel_size
+        m); missing keys take the schema's defaults
 
     Returns
     -------
     models : list of BodyModel, one per subject
     reports : list of SubjectReport, same order
     """
-    table = read_subjects_table(corpus["subjects"]) if corpus.get("subjects") else {}
+    corpus = corpus_config(corpus)
+    table = read_subjects_table(corpus["subjects"]) if corpus["subjects"] else {}
     models, reports = [], []
     for subject, (path, clip_id) in _first_clips(manifest).items():
         model, report = build_subject_model(subject, path, corpus, body_config, table.get(subject),

@@ -66,6 +66,7 @@ import numpy as np
 import pandas as pd
 from scipy.spatial.transform import Rotation
 
+from torquelimits.core.config import config_section
 from torquelimits.ingest.bvh import write_bvh
 from torquelimits.core.motion import Motion, Skeleton, forward_kinematics, identity_rotations
 
@@ -79,7 +80,10 @@ UP = np.array([0.0, 0.0, 1.0])
 #: forward for an upright segment is a negative swing).
 SWING_AXIS = -LEFT
 
-GRAVITY = 9.81  # m/s², downward
+#: Keyword defaults: the config schema's ``demo`` section.
+_DEMO = config_section("demo")
+#: m/s², downward: the demo world's gravity is the schema's default ``dynamics.gravity``.
+GRAVITY = float(config_section("dynamics")["gravity"])
 CMU_LENGTH_UNIT = 0.056444  # m per file unit (0.0254 / 0.45)
 CLIP_NAMES = ("walk", "run", "jump", "squat", "crouch")
 MIN_DURATION_S = 4.0  # the squat and crouch timelines need this much
@@ -923,8 +927,8 @@ _CLIP_BUILDERS = {
 }
 
 
-def make_clip(subject: Subject, clip: str, frame_rate: float = 120.0, duration_s: float = 6.0,
-              seed: int = 0) -> tuple[Motion, list]:
+def make_clip(subject: Subject, clip: str, frame_rate: float = _DEMO["frame_rate"],
+              duration_s: float = _DEMO["duration_s"], seed: int = _DEMO["seed"]) -> tuple[Motion, list]:
     """One demo clip as a Motion (without the reference frame) and its contact phases.
 
     Parameters
@@ -969,8 +973,8 @@ def with_reference_frame(motion: Motion) -> Motion:
                   motion.subject, motion.source)
 
 
-def write_demo_corpus(out_dir: str | Path, seed: int = 0, frame_rate: float = 120.0,
-                      duration_s: float = 6.0, subjects: tuple = DEFAULT_SUBJECTS,
+def write_demo_corpus(out_dir: str | Path, seed: int = _DEMO["seed"], frame_rate: float = _DEMO["frame_rate"],
+                      duration_s: float = _DEMO["duration_s"], subjects: tuple = DEFAULT_SUBJECTS,
                       clips: tuple[str, ...] = CLIP_NAMES, decimals: int = 6) -> list[Path]:
     """Write the demo corpus: ``<subject>_<clip>.bvh`` per subject and clip plus ``subjects.csv``.
 

@@ -22,10 +22,8 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
+from torquelimits.core.config import config_section
 __all__ = [
-    "DEFAULT_GROUND_PERCENTILE",
-    "DEFAULT_HEIGHT_TOL",
-    "DEFAULT_SPEED_TOL",
     "PyramidBasis",
     "GroundPlane",
     "estimate_ground",
@@ -34,13 +32,8 @@ __all__ = [
     "contact_jacobian",
 ]
 
-#: Percentile of the per-frame lowest candidate point used as the ground height (see
-#: :func:`estimate_ground`).
-DEFAULT_GROUND_PERCENTILE: float = 5.0
-#: Height above the estimated ground (m) below which a point may be in contact.
-DEFAULT_HEIGHT_TOL: float = 0.04
-#: Speed (m/s) below which a point near the ground is taken to be in contact.
-DEFAULT_SPEED_TOL: float = 0.5
+#: Keyword defaults: the config schema's ``contacts`` section (the one place defaults live).
+_CONTACTS = config_section("contacts")
 
 
 class GroundPlane(NamedTuple):
@@ -71,8 +64,8 @@ class GroundPlane(NamedTuple):
 def estimate_ground(
     points_world: NDArray[np.float64],
     point_velocity: NDArray[np.float64],
-    speed_tol: float = DEFAULT_SPEED_TOL,
-    percentile: float = DEFAULT_GROUND_PERCENTILE,
+    speed_tol: float = _CONTACTS["speed_tol"],
+    percentile: float = _CONTACTS["ground_percentile"],
 ) -> GroundPlane:
     """Estimate one clip's ground plane from its candidate contact points.
 
@@ -161,8 +154,8 @@ def detect_contacts(
     points_world: NDArray[np.float64],
     point_velocity: NDArray[np.float64],
     ground: GroundPlane | float,
-    height_tol: float = DEFAULT_HEIGHT_TOL,
-    speed_tol: float = DEFAULT_SPEED_TOL,
+    height_tol: float = _CONTACTS["height_tol"],
+    speed_tol: float = _CONTACTS["speed_tol"],
 ) -> NDArray[np.bool_]:
     """Flag candidate points that touch the ground: low and (nearly) still.
 

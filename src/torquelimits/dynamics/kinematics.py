@@ -22,7 +22,7 @@ Decisions (the spec leaves them open):
   Control of Human Movement*, 4th ed., 2009, ch. 3). The design cutoff is corrected for the
   double pass so that the *overall* response is -3 dB at ``cutoff_hz`` (Winter's 0.802 factor,
   applied to the pre-warped digital frequency).
-* **Default cutoff 6 Hz** (:data:`DEFAULT_CUTOFF_HZ`): Winter's residual analysis for gait
+* **Default cutoff 6 Hz** (config ``dynamics.cutoff_hz``): Winter's residual analysis for gait
   markers gives about 6 Hz, and 6-12 Hz is the range used for marker-based kinematics; the
   joint torques we want depend on accelerations, which amplify noise by (2 pi f)^2, so we take
   the low end. Measured on CMU 02_01 (walking) with a crude 70 kg rod model: the vertical root
@@ -47,12 +47,12 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import signal
 
+from torquelimits.core.config import config_section
 from torquelimits.core.rotations import conjugate_cf, exp_cf, log_cf, multiply_cf, sign_continuous_cf
 
-#: Default low-pass cutoff, Hz (see module docstring for the reason).
-DEFAULT_CUTOFF_HZ = 6.0
-#: Order of the Butterworth filter for one pass (the zero-phase filter has twice this order).
-DEFAULT_FILTER_ORDER = 2
+#: Keyword defaults: the config schema's ``dynamics`` section (cutoff_hz in Hz, filter_order of
+#: one pass; the zero-phase filter has twice this order).
+_DYNAMICS = config_section("dynamics")
 #: Low-pass passes in the exponential chart after the component filter (see filter_rotations).
 DEFAULT_CHART_CORRECTIONS = 1
 #: Tolerated deviation of an input quaternion's norm from 1 before it is an error.
@@ -115,7 +115,7 @@ class Kinematics:
 # --------------------------------------------------------------------------- filtering
 
 
-def lowpass_sos(frame_rate: float, cutoff_hz: float, order: int = DEFAULT_FILTER_ORDER) -> np.ndarray:
+def lowpass_sos(frame_rate: float, cutoff_hz: float, order: int = _DYNAMICS["filter_order"]) -> np.ndarray:
     """Butterworth sections whose forward-backward (zero-phase) response is -3 dB at ``cutoff_hz``.
 
     Parameters
@@ -146,7 +146,7 @@ def lowpass_sos(frame_rate: float, cutoff_hz: float, order: int = DEFAULT_FILTER
     return signal.butter(order, design_hz, btype="lowpass", fs=frame_rate, output="sos")
 
 
-def filter_padding(frame_rate: float, cutoff_hz: float, order: int = DEFAULT_FILTER_ORDER) -> int:
+def filter_padding(frame_rate: float, cutoff_hz: float, order: int = _DYNAMICS["filter_order"]) -> int:
     """Frames of odd extension used at each clip end: the larger of SciPy's default and one cutoff period.
 
     Returns
@@ -158,7 +158,7 @@ def filter_padding(frame_rate: float, cutoff_hz: float, order: int = DEFAULT_FIL
     return int(max(scipy_default, np.ceil(frame_rate / cutoff_hz)))
 
 
-def minimum_frames(frame_rate: float, cutoff_hz: float | None, order: int = DEFAULT_FILTER_ORDER) -> int:
+def minimum_frames(frame_rate: float, cutoff_hz: float | None, order: int = _DYNAMICS["filter_order"]) -> int:
     """Fewest frames :func:`joint_kinematics` accepts (3 for the stencils, more for the filter)."""
     if cutoff_hz is None:
         return 3
@@ -166,7 +166,7 @@ def minimum_frames(frame_rate: float, cutoff_hz: float | None, order: int = DEFA
 
 
 def lowpass(
-    x: np.ndarray, frame_rate: float, cutoff_hz: float, order: int = DEFAULT_FILTER_ORDER, axis: int = 0
+    x: np.ndarray, frame_rate: float, cutoff_hz: float, order: int = _DYNAMICS["filter_order"], axis: int = 0
 ) -> np.ndarray:
     """Zero-phase Butterworth low-pass along the time axis.
 
@@ -210,7 +210,7 @@ def filter_rotations(
     rotations: np.ndarray,
     frame_rate: float,
     cutoff_hz: float,
-    order: int = DEFAULT_FILTER_ORDER,
+    order: int = _DYNAMICS["filter_order"],
     chart_corrections: int = DEFAULT_CHART_CORRECTIONS,
 ) -> np.ndarray:
     """Low-pass unit quaternions on the rotation group.
@@ -342,8 +342,8 @@ def joint_kinematics(
     root_position: np.ndarray,
     rotations: np.ndarray,
     frame_rate: float,
-    cutoff_hz: float | None = DEFAULT_CUTOFF_HZ,
-    filter_order: int = DEFAULT_FILTER_ORDER,
+    cutoff_hz: float | None = _DYNAMICS["cutoff_hz"],
+    filter_order: int = _DYNAMICS["filter_order"],
     chart_corrections: int = DEFAULT_CHART_CORRECTIONS,
 ) -> Kinematics:
     """Low-pass a clip and differentiate it: root linear and every segment's angular motion.
@@ -355,7 +355,7 @@ def joint_kinematics(
         the root's relative to the world)
     frame_rate : float, Hz
     cutoff_hz : float or None, Hz
-        -3 dB frequency of the zero-phase Butterworth (default :data:`DEFAULT_CUTOFF_HZ`, see the
+        -3 dB frequency of the zero-phase Butterworth (default: the config schema's ``dynamics.cutoff_hz``, see the
         module docstring for why); None differentiates the raw data.
     filter_order : int
         Order of one filter pass (the zero-phase filter has twice this order).

@@ -26,10 +26,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from torquelimits.core.config import config_section
 from torquelimits.dynamics.kinematics import Kinematics
 
-#: Default gravity vector in the world frame (Z up), m/s^2.
-DEFAULT_GRAVITY = (0.0, 0.0, -9.81)
+#: Default gravity vector in the world frame (Z up), m/s^2: the config schema's ``dynamics.gravity``.
+DEFAULT_GRAVITY = (0.0, 0.0, -float(config_section("dynamics")["gravity"]))
 
 
 class DynamicsInputError(ValueError):

@@ -19,7 +19,7 @@ from __future__ import annotations
 import time
 from contextlib import contextmanager
 from dataclasses import dataclass, field
-from typing import Any, Iterator
+from typing import Any, Iterator, Mapping
 
 import numpy as np
 import pandas as pd
@@ -27,12 +27,13 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from torquelimits.body.segments import BodyModel
-from torquelimits.dynamics.qp import DEFAULT_FORCE_TOL, DEFAULT_INFEASIBLE_RTOL, solve_contact_forces
-from torquelimits.dynamics.contacts import (DEFAULT_GROUND_PERCENTILE, DEFAULT_HEIGHT_TOL, DEFAULT_SPEED_TOL, GroundPlane,
-                                   detect_contacts, estimate_ground)
-from torquelimits.core.rotations import quaternion_log
-from torquelimits.dynamics.kinematics import DEFAULT_CUTOFF_HZ, DEFAULT_FILTER_ORDER, Kinematics, joint_kinematics
+from torquelimits.core.config import config_section
 from torquelimits.core.motion import Motion, MotionError, forward_kinematics
+from torquelimits.core.rotations import quaternion_log
+from torquelimits.dynamics.contacts import GroundPlane, detect_contacts, estimate_ground
+from torquelimits.dynamics.kinematics import Kinematics, joint_kinematics
+from torquelimits.dynamics.qp import (QP_STATUSES, STATUS_FAILED, STATUS_INFEASIBLE, STATUS_NO_CONTACT,
+                                       solve_contact_forces)
 from torquelimits.dynamics.rnea import external_generalized_forces, rnea
 
 #: Frames of one subject that RNEA and the QP take at once: large enough that per-call
@@ -45,37 +46,40 @@ FOOT_SEGMENTS = ("LeftFoot", "RightFoot", "LeftToeBase", "RightToeBase")
 
 @dataclass(frozen=True)
 class DynamicsSettings:
-    """Settings of the dynamics stage (config sections ``dynamics``, ``contacts``, ``qp``)."""
+    """Settings of the dynamics stage: the config sections ``dynamics``, ``contacts`` and ``qp``.
 
-    cutoff_hz: float | None = DEFAULT_CUTOFF_HZ
-    filter_order: int = DEFAULT_FILTER_ORDER
-    gravity: float = 9.81
-    height_tol: float = DEFAULT_HEIGHT_TOL
-    speed_tol: float = DEFAULT_SPEED_TOL
-    ground_percentile: float = DEFAULT_GROUND_PERCENTILE
-    mu: float = 1.0
-    sides: int = 4
-    eps: float = 1e-4
-    solver: str = "daqp"
-    solver_options: dict[str, Any] = field(default_factory=dict)
-    batch: int = 1024
-    threads: int = 2
-    force_tol: float = DEFAULT_FORCE_TOL
-    infeasible_rtol: float = DEFAULT_INFEASIBLE_RTOL
+    Build it with :meth:`from_config`, which fills every missing key from the config schema;
+    the fields carry the keys' names, units and meaning (see the schema's descriptions).
+    """
+
+    cutoff_hz: float | None
+    filter_order: int
+    gravity: float
+    height_tol: float
+    speed_tol: float
+    ground_percentile: float
+    mu: float
+    sides: int
+    eps: float
+    solver: str
+    solver_options: dict[str, Any] | None
+    batch: int
+    force_tol: float
+    infeasible_rtol: float
+    #: Threads of the mapped QP evaluation: a job resource (Snakemake ``threads``), not config.
+    threads: int = 1
 
     @classmethod
-    def from_config(cls, config: dict[str, Any]) -> "DynamicsSettings":
-        d, c, q = config.get("dynamics", {}), config.get("contacts", {}), config.get("qp", {})
-        defaults = cls()
-        return cls(cutoff_hz=d.get("cutoff_hz", defaults.cutoff_hz), gravity=d.get("gravity", defaults.gravity),
-                   filter_order=d.get("filter_order", defaults.filter_order),
-                   height_tol=c.get("height_tol", defaults.height_tol), speed_tol=c.get("speed_tol", defaults.speed_tol),
-                   ground_percentile=c.get("ground_percentile", defaults.ground_percentile),
-                   mu=c.get("mu", defaults.mu), sides=c.get("sides", defaults.sides), eps=q.get("eps", defaults.eps),
-                   solver=q.get("solver", defaults.solver), solver_options=dict(q.get("solver_options") or {}),
-                   batch=q.get("batch", defaults.batch), threads=q.get("threads", defaults.threads),
-                   force_tol=q.get("force_tol", defaults.force_tol),
-                   infeasible_rtol=q.get("infeasible_rtol", defaults.infeasible_rtol))
+    def from_config(cls, config: Mapping[str, Any] | None = None, threads: int = 1) -> "DynamicsSettings":
+        """Settings from a config with (some of) the sections ``dynamics``, ``contacts``, ``qp``.
+
+        Other sections are ignored; a missing section or key takes the schema's default, and an
+        unknown key raises :class:`~torquelimits.core.config.ConfigError`.
+        """
+        config = config or {}
+        sections = {name: config_section(name, config[name] if name in config else None)
+                    for name in ("dynamics", "contacts", "qp")}
+        return cls(**sections["dynamics"], **sections["contacts"], **sections["qp"], threads=threads)
 
 
 @dataclass(frozen=True)
@@ -204,7 +208,7 @@ def solve_dynamics(clips: list[ClipContacts], body: BodyModel, settings: Dynamic
     with _timed(timings, "qp"):
         solution = solve_contact_forces(free.root_wrench, points, kin.root_position, active, mu=settings.mu,
                                         sides=settings.sides, eps=settings.eps, solver=settings.solver,
-                                        solver_options=settings.solver_options or None, batch=settings.batch,
+                                        solver_options=settings.solver_options, batch=settings.batch,
                                         threads=settings.threads, force_tol=settings.force_tol,
                                         infeasible_rtol=settings.infeasible_rtol)
     with _timed(timings, "rnea"):
@@ -217,7 +221,7 @@ def solve_dynamics(clips: list[ClipContacts], body: BodyModel, settings: Dynamic
         torques = free.joint_torques - supplied.joint_torques
     residual = free.root_wrench - supplied.root_wrench
     status = solution.status.copy()
-    failed = status == "failed"
+    failed = status == STATUS_FAILED
     torques[failed] = np.nan  # a failed frame never silently becomes a number
     residual[failed] = np.nan
     # The QP calls a frame infeasible when its contacts leave more than infeasible_rtol of the
@@ -225,8 +229,8 @@ def solve_dynamics(clips: list[ClipContacts], body: BodyModel, settings: Dynamic
     # real flight phase only if its root needs (almost) no force: beyond infeasible_rtol of
     # body weight (e.g. a low-pass-smeared take-off) it is just as inconsistent.
     weight = float(np.sum(body.mass)) * settings.gravity
-    lifted = (status == "no_contact") & (np.linalg.norm(free.root_wrench[:, :3], axis=1) > settings.infeasible_rtol * weight)
-    status[lifted] = "infeasible"
+    lifted = (status == STATUS_NO_CONTACT) & (np.linalg.norm(free.root_wrench[:, :3], axis=1) > settings.infeasible_rtol * weight)
+    status[lifted] = STATUS_INFEASIBLE
     results, start = [], 0
     for clip in clips:
         frames = slice(start, start + clip.kinematics.n_frames)
@@ -265,7 +269,7 @@ def samples_table(motion: Motion, result: ClipDynamics, corpus: str) -> pa.Table
     """
     kin = result.kinematics
     n_joints = motion.skeleton.n_joints
-    keep = np.flatnonzero(result.status != "failed")
+    keep = np.flatnonzero(result.status != STATUS_FAILED)
     joints = np.arange(1, n_joints)
     n_rows = len(keep) * len(joints)
     frame = np.repeat(keep, len(joints))
@@ -300,8 +304,11 @@ def samples_table(motion: Motion, result: ClipDynamics, corpus: str) -> pa.Table
 
 
 def clip_summary(motion: Motion, body: BodyModel, result: ClipDynamics, corpus: str,
-                 gravity: float = 9.81) -> dict[str, Any]:
-    """One row of the per-clip summary: residual force as % of body weight, contact fraction."""
+                 gravity: float) -> dict[str, Any]:
+    """One row of the per-clip summary: residual force as % of body weight, contact fraction.
+
+    ``gravity`` (m/s²) is the one the dynamics used (``DynamicsSettings.gravity``).
+    """
     weight = body.total_mass * gravity
     residual = np.linalg.norm(result.root_residual[:, :3], axis=1)
     finite = residual[np.isfinite(residual)]
@@ -316,7 +323,7 @@ def clip_summary(motion: Motion, body: BodyModel, result: ClipDynamics, corpus: 
         "mean_grf_z_pct_bw": float(np.mean(grf_z) / weight * 100),
         "ground_height_m": result.ground.height,
         "ground_tilt_deg": float(np.degrees(np.arctan(np.hypot(*result.ground.slope)))),
-        **{f"frames_{s}": int(np.sum(status == s)) for s in ("ok", "no_contact", "infeasible", "failed")},
+        **{f"frames_{s}": int(np.sum(status == s)) for s in QP_STATUSES},
     }
 
 

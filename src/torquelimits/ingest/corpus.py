@@ -4,7 +4,8 @@ A corpus config (one entry of ``corpora`` in ``config.yaml``) has ``name``, ``pa
 ``format`` (``bvh`` or ``amass``), ``length_unit`` (m per file unit, BVH), ``up_axis``,
 ``frame_rate`` (null: from the file), ``drop_first_frame`` (``auto``, true, false),
 ``body_model`` (AMASS: SMPL-family model file), ``subjects`` (optional CSV: subject,
-height_m, mass_kg, gender) and ``shards``.
+height_m, mass_kg, gender) and ``shards``; missing keys take the config schema's defaults
+(:func:`torquelimits.core.config.corpus_config`).
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ import pandas as pd
 
 from torquelimits.ingest.amass import read_amass
 from torquelimits.ingest.bvh import read_bvh
+from torquelimits.core.config import corpus_config
 from torquelimits.core.motion import Motion, MotionError, check_motion
 
 CLIP_SUFFIXES = {"bvh": (".bvh",), "amass": (".npz",)}
@@ -33,15 +35,16 @@ def read_clip(path: str | Path, corpus: dict[str, Any], clip_id: str | None = No
     MotionError
         Naming the file and the problem.
     """
-    fmt = corpus.get("format", "bvh")
+    corpus = corpus_config(corpus)
+    fmt = corpus["format"]
     if fmt == "bvh":
-        motion = read_bvh(path, length_unit=corpus.get("length_unit", 1.0), up_axis=corpus.get("up_axis", "y"),
-                          drop_first_frame=corpus.get("drop_first_frame", "auto"),
-                          frame_rate=corpus.get("frame_rate"), clip_id=clip_id, subject=subject)
+        motion = read_bvh(path, length_unit=corpus["length_unit"], up_axis=corpus["up_axis"],
+                          drop_first_frame=corpus["drop_first_frame"],
+                          frame_rate=corpus["frame_rate"], clip_id=clip_id, subject=subject)
     elif fmt == "amass":
-        if not corpus.get("body_model"):
+        if not corpus["body_model"]:
             raise MotionError(f"{path}: corpus {corpus.get('name')!r} has format amass but no body_model file")
-        motion = read_amass(path, corpus["body_model"], frame_rate=corpus.get("frame_rate"),
+        motion = read_amass(path, corpus["body_model"], frame_rate=corpus["frame_rate"],
                             clip_id=clip_id, subject=subject)
     else:
         raise MotionError(f"{path}: unknown corpus format {fmt!r}")
@@ -63,7 +66,7 @@ def list_clips(corpus: dict[str, Any]) -> list[Path]:
     root = Path(corpus["path"])
     if not root.is_dir():
         raise FileNotFoundError(f"corpus {corpus.get('name')!r}: folder {root} not found")
-    suffixes = CLIP_SUFFIXES[corpus.get("format", "bvh")]
+    suffixes = CLIP_SUFFIXES[corpus_config(corpus)["format"]]
     return sorted((p for p in root.rglob("*") if p.is_file() and p.suffix.lower() in suffixes),
                   key=lambda p: p.relative_to(root).as_posix())
 
@@ -72,7 +75,7 @@ def clip_identity(path: Path, corpus: dict[str, Any]) -> tuple[str, str]:
     """(clip id, subject) of a file: the path below the corpus folder without suffix, and the
     CMU-style subject prefix before ``_`` (BVH) or the parent folder (AMASS)."""
     rel = path.relative_to(Path(corpus["path"])).with_suffix("").as_posix()
-    if corpus.get("format", "bvh") == "amass":
+    if corpus_config(corpus)["format"] == "amass":
         subject = path.parent.name
     else:
         subject = path.stem.split("_")[0]

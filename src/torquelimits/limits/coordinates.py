@@ -25,6 +25,8 @@ import numpy as np
 import pandas as pd
 from scipy.spatial.transform import Rotation
 
+from torquelimits.core.config import config_section
+
 HINGE = "hinge"
 BALL = "ball"
 JOINT_KINDS = (HINGE, BALL)
@@ -44,7 +46,8 @@ DEFAULT_JOINTS: dict[str, dict[str, Any]] = {
     "neck_lower": {"kind": BALL, "sides": {"center": "Neck"}},
     "neck_upper": {"kind": BALL, "sides": {"center": "Neck1"}},
 }
-DEFAULT_QP_STATUS_USED = ("ok", "no_contact")
+#: Keyword default: the config schema's ``limits.qp_status_used``.
+DEFAULT_QP_STATUS_USED = tuple(config_section("limits")["qp_status_used"])
 
 ROT_COLUMNS = ("rot_x", "rot_y", "rot_z")
 OMEGA_COLUMNS = ("omega_x", "omega_y", "omega_z")

@@ -2,7 +2,7 @@
 
 :func:`fit_limit_models` is the limits stage's computation from the joint-coordinate table;
 the package stage writes its results. :func:`resolve_limits_config` completes a ``limits``
-config section.
+config section from the config schema.
 """
 
 from __future__ import annotations
@@ -16,60 +16,22 @@ from typing import Any, Mapping
 import numpy as np
 import pandas as pd
 
+from torquelimits.core.config import config_section
 from torquelimits.limits import coordinates as jc
 from torquelimits.limits import grids as lg
 from torquelimits.limits import networks as ln
 
 
 class LimitsConfigError(ValueError):
-    """A ``limits`` config section or a joint without samples; the message names the key."""
-
-
-#: Defaults of the ``limits`` config section (see docstring of :func:`resolve_limits_config`).
-DEFAULT_LIMITS_CONFIG: dict[str, Any] = {
-    # None: taken from the full config, model.name / model.version and
-    # <results>/models (see build_and_publish).
-    "package_name": None,
-    "package_version": None,
-    "models_dir": None,
-    "qp_status_used": list(jc.DEFAULT_QP_STATUS_USED),
-    "pool_mirrored_sides": False,
-    "joints": copy.deepcopy(jc.DEFAULT_JOINTS),
-    "grid": {
-        "angle_bins": 29,
-        "velocity_bins": 24,
-        "range_percentiles": [0.5, 99.5],
-        "explicit_ranges": {},
-        "top_fraction": 0.1,
-        "count_threshold": 100,
-        "top_k": 10,
-    },
-    "training": {
-        "samples_per_cell": 100,
-        "validation_fraction": 0.2,
-        "seed": 0,
-        "hidden_upper": [10, 10, 10, 10],
-        "hidden_lower": [10, 5],
-        "hidden_magnitude": [10, 10, 10, 10],
-        "learning_rate": 0.02,
-        "batch_size": 1024,
-        "max_epochs": 30,
-        "patience": 5,
-        "lr_decay_factor": 0.5,
-        "lr_decay_patience": 2,
-        "onnx_opset": ln.DEFAULT_OPSET,
-        "onnx_tolerance_nm": 1e-4,
-    },
-    "plots": {"max_points": 4000, "dpi": 100},
-}
+    """A joint of the ``limits`` config without samples; the message names the joint and side."""
 
 
 def resolve_limits_config(limits: Mapping[str, Any] | None) -> dict[str, Any]:
-    """Merge a ``limits`` config section over :data:`DEFAULT_LIMITS_CONFIG`.
+    """A ``limits`` config section completed from the config schema's defaults.
 
-    Nested sections merge key by key, except ``joints`` and ``explicit_ranges``,
-    which replace the default entirely when given (a joint list is a whole choice).
-    Unknown keys raise, so a typo cannot silently fall back to a default.
+    ``joints: null`` (the default) becomes the built-in CMU set
+    :data:`torquelimits.limits.coordinates.DEFAULT_JOINTS`; a given ``joints`` or
+    ``grid.explicit_ranges`` replaces the default as a whole (a joint list is a whole choice).
 
     Parameters
     ----------
@@ -78,21 +40,16 @@ def resolve_limits_config(limits: Mapping[str, Any] | None) -> dict[str, Any]:
     Returns
     -------
     dict
-        Complete limits configuration.
+        Complete limits configuration (plain JSON types).
+
+    Raises
+    ------
+    torquelimits.core.config.ConfigError
+        An unknown key or a value outside the schema, naming the key.
     """
-    resolved = copy.deepcopy(DEFAULT_LIMITS_CONFIG)
-    for key, value in (limits or {}).items():
-        if key not in resolved:
-            raise LimitsConfigError(f"limits config: unknown key {key!r}")
-        if isinstance(resolved[key], dict) and key != "joints":
-            if not isinstance(value, Mapping):
-                raise LimitsConfigError(f"limits config: {key!r} must be a mapping")
-            for sub, sub_value in value.items():
-                if sub not in resolved[key]:
-                    raise LimitsConfigError(f"limits config: unknown key {key}.{sub}")
-                resolved[key][sub] = copy.deepcopy(sub_value)
-        else:
-            resolved[key] = copy.deepcopy(value)
+    resolved = config_section("limits", copy.deepcopy(dict(limits or {})))
+    if resolved["joints"] is None:
+        resolved["joints"] = copy.deepcopy(jc.DEFAULT_JOINTS)
     jc.parse_joint_config(resolved["joints"])
     return json.loads(json.dumps(resolved))  # plain JSON types, e.g. tuples -> lists
 
@@ -132,9 +89,7 @@ def fit_limit_models(coords: pd.DataFrame, limits: Mapping[str, Any], package_ve
         Ordered by the joint config, then side, then upper before lower.
     """
     grid_cfg, train_cfg = limits["grid"], limits["training"]
-    rule = lg.GridRule(angle_bins=grid_cfg["angle_bins"], velocity_bins=grid_cfg["velocity_bins"],
-                       top_fraction=grid_cfg["top_fraction"],
-                       count_threshold=grid_cfg["count_threshold"], top_k=grid_cfg["top_k"])
+    rule = lg.GridRule.from_config(grid_cfg)
     fitted: list[FittedLimit] = []
     for spec in jc.parse_joint_config(limits["joints"]):
         sides = ([jc.POOLED_SIDE] if limits["pool_mirrored_sides"] and len(spec.sides) > 1
@@ -162,13 +117,7 @@ def fit_limit_models(coords: pd.DataFrame, limits: Mapping[str, Any], package_ve
                 action = lg.action_name(spec.kind, limit)
                 hidden = train_cfg["hidden_magnitude" if spec.kind == jc.BALL else
                                    ("hidden_upper" if limit == lg.UPPER else "hidden_lower")]
-                config = ln.TrainingConfig(
-                    hidden=tuple(hidden), seed=int(train_cfg["seed"]),
-                    learning_rate=float(train_cfg["learning_rate"]),
-                    batch_size=int(train_cfg["batch_size"]), max_epochs=int(train_cfg["max_epochs"]),
-                    patience=int(train_cfg["patience"]),
-                    lr_decay_factor=float(train_cfg["lr_decay_factor"]),
-                    lr_decay_patience=int(train_cfg["lr_decay_patience"]))
+                config = ln.TrainingConfig.from_config(train_cfg, hidden)
                 targets = lg.bilinear_sample(values, grid.angle_edges, grid.velocity_edges,
                                              angle, velocity)
                 result = ln.train_limit_network(

@@ -18,11 +18,16 @@ Decisions where the paper is silent (reasons in the function docstrings):
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from typing import Sequence
+from dataclasses import dataclass, field, fields
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 import pandas as pd
+
+from torquelimits.core.config import config_section
+
+#: Keyword defaults: the config schema's ``limits.grid`` section.
+_GRID = config_section("limits")["grid"]
 
 UPPER = "upper"
 LOWER = "lower"
@@ -53,11 +58,16 @@ class GridRule:
         a non-empty cell (paper: 10).
     """
 
-    angle_bins: int = 29
-    velocity_bins: int = 24
-    top_fraction: float = 0.1
-    count_threshold: int = 100
-    top_k: int = 10
+    angle_bins: int = _GRID["angle_bins"]
+    velocity_bins: int = _GRID["velocity_bins"]
+    top_fraction: float = _GRID["top_fraction"]
+    count_threshold: int = _GRID["count_threshold"]
+    top_k: int = _GRID["top_k"]
+
+    @classmethod
+    def from_config(cls, grid: Mapping[str, Any]) -> "GridRule":
+        """The rule of a (completed) ``limits.grid`` config section; other keys are ignored."""
+        return cls(**{f.name: grid[f.name] for f in fields(cls)})
 
     def __post_init__(self) -> None:
         if self.angle_bins < 2 or self.velocity_bins < 2:
@@ -247,7 +257,7 @@ def build_limit_grid(angle: np.ndarray, velocity: np.ndarray, torque: np.ndarray
                      joint: str, side: str, kind: str, rule: GridRule = GridRule(),
                      angle_range: tuple[float, float] | None = None,
                      velocity_range: tuple[float, float] | None = None,
-                     range_percentiles: Sequence[float] = (0.5, 99.5)) -> LimitGrid:
+                     range_percentiles: Sequence[float] = tuple(_GRID["range_percentiles"])) -> LimitGrid:
     """Bin one joint side's samples into a limit grid.
 
     Parameters

@@ -29,15 +29,18 @@ import io
 import warnings
 from contextlib import contextmanager
 from dataclasses import dataclass, field
-from typing import Iterator, Mapping, Sequence
+from typing import Any, Iterator, Mapping, Sequence
 
 import numpy as np
 import torch
 from torch import nn
 
+from torquelimits.core.config import config_section
+
 ONNX_INPUT = "angle_velocity"
 ONNX_OUTPUT = "torque"
-DEFAULT_OPSET = 17
+#: Keyword defaults: the config schema's ``limits.training`` section.
+_TRAINING = config_section("limits")["training"]
 
 
 class LimitNetworkError(ValueError):
@@ -66,15 +69,29 @@ class TrainingConfig:
         Relative improvement of the validation loss that counts as progress.
     """
 
-    hidden: tuple[int, ...] = (10, 10, 10, 10)
-    seed: int = 0
-    learning_rate: float = 2e-2
-    batch_size: int = 1024
-    max_epochs: int = 30
-    patience: int = 5
-    lr_decay_factor: float = 0.5
-    lr_decay_patience: int = 2
+    hidden: tuple[int, ...] = tuple(_TRAINING["hidden_upper"])
+    seed: int = _TRAINING["seed"]
+    learning_rate: float = _TRAINING["learning_rate"]
+    batch_size: int = _TRAINING["batch_size"]
+    max_epochs: int = _TRAINING["max_epochs"]
+    patience: int = _TRAINING["patience"]
+    lr_decay_factor: float = _TRAINING["lr_decay_factor"]
+    lr_decay_patience: int = _TRAINING["lr_decay_patience"]
+    #: Not a config key: the relative improvement that counts as progress is part of the method.
     min_delta: float = 1e-4
+
+    @classmethod
+    def from_config(cls, training: Mapping[str, Any], hidden: Sequence[int]) -> "TrainingConfig":
+        """The training settings of a (completed) ``limits.training`` section, for one network.
+
+        ``hidden`` is the network's architecture (the section's ``hidden_upper``,
+        ``hidden_lower`` or ``hidden_magnitude``, chosen by the caller).
+        """
+        return cls(hidden=tuple(int(h) for h in hidden), seed=int(training["seed"]),
+                   learning_rate=float(training["learning_rate"]), batch_size=int(training["batch_size"]),
+                   max_epochs=int(training["max_epochs"]), patience=int(training["patience"]),
+                   lr_decay_factor=float(training["lr_decay_factor"]),
+                   lr_decay_patience=int(training["lr_decay_patience"]))
 
 
 @dataclass
@@ -273,7 +290,7 @@ def predict(model: LimitMLP, inputs: np.ndarray) -> np.ndarray:
     return out.numpy()[:, 0].astype(np.float64)
 
 
-def export_onnx(model: LimitMLP, metadata: Mapping[str, str], opset: int = DEFAULT_OPSET) -> bytes:
+def export_onnx(model: LimitMLP, metadata: Mapping[str, str], opset: int = _TRAINING["onnx_opset"]) -> bytes:
     """Serialise a limit network to ONNX.
 
     Parameters
@@ -333,7 +350,7 @@ def onnx_predict(onnx_bytes: bytes, inputs: np.ndarray) -> np.ndarray:
 
 
 def check_onnx_agreement(model: LimitMLP, onnx_bytes: bytes, angle_edges: np.ndarray,
-                         velocity_edges: np.ndarray, tolerance: float = 1e-4,
+                         velocity_edges: np.ndarray, tolerance: float = _TRAINING["onnx_tolerance_nm"],
                          refine: int = 4) -> float:
     """Compare torch and onnxruntime on the whole grid; raise if they disagree.
 

@@ -11,7 +11,7 @@ import pandas as pd
 
 from torquelimits.limits import coordinates as jc
 from torquelimits.limits.fit import FittedLimit
-from torquelimits.package.provenance import to_jsonable
+from torquelimits.package.provenance import content_config, to_jsonable
 
 
 def write_plots(directory: Path, fitted: Sequence[FittedLimit], coords: pd.DataFrame,
@@ -75,7 +75,7 @@ def model_card(name: str, version: str, fitted: Sequence[FittedLimit], coords: p
     n_clips = coords[["corpus", "clip"]].drop_duplicates().shape[0]
     n_frames = coords[["corpus", "clip", "frame"]].drop_duplicates().shape[0]
     subjects = sorted(coords["subject"].astype(str).unique())
-    body = full_config.get("body", "not given in the config")
+    body = content_config(full_config)["body"]
     grid, train = limits["grid"], limits["training"]
     lines = [
         f"# Torque limits `{name}` version {version}", "",

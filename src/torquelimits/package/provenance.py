@@ -11,6 +11,8 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 import pandas as pd
 
+from torquelimits.core.config import complete_config
+
 
 def corpus_content_hash(manifests: Sequence[pd.DataFrame]) -> str:
     """SHA-256 over the sorted (clip_id, sha256) pairs of the input corpora.
@@ -37,6 +39,41 @@ def corpus_content_hash(manifests: Sequence[pd.DataFrame]) -> str:
     for clip_id, sha in sorted(set(pairs)):
         digest.update(f"{clip_id}\t{sha}\n".encode())
     return digest.hexdigest()
+
+
+#: Keys of a section that say where files are, not what the package contains.
+PATH_KEYS = {"body": ("cache_dir", "anny_data_dir"), "limits": ("models_dir",),
+             "corpora": ("path", "subjects", "body_model")}
+#: Sections that determine a package's content (with the corpora's content hash in ``inputs``;
+#: the package name and version are fields of their own).
+CONTENT_SECTIONS = ("corpora", "body", "dynamics", "contacts", "qp", "limits")
+
+
+def content_config(config: Mapping[str, Any], limits: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """The part of a config that determines a package's content: its identity, not its paths.
+
+    The sections :data:`CONTENT_SECTIONS`, completed from the schema, without the
+    :data:`PATH_KEYS` (``results``, ``demo``, ``strict``, ``model`` and every path are left
+    out: moving the outputs or a cache must not make a rerun a different package; what a path
+    points to is covered by the corpora's content hash and the samples files' hashes).
+
+    Parameters
+    ----------
+    config : mapping, the pipeline's config
+    limits : mapping, optional; the resolved ``limits`` section actually used, if not ``config``'s
+    """
+    completed = complete_config(config)
+    if limits is not None:
+        completed["limits"] = dict(limits)
+    content: dict[str, Any] = {}
+    for name in CONTENT_SECTIONS:
+        drop = PATH_KEYS.get(name, ())
+        section = completed[name]
+        if isinstance(section, list):
+            content[name] = [{k: v for k, v in entry.items() if k not in drop} for entry in section]
+        else:
+            content[name] = {k: v for k, v in section.items() if k not in drop}
+    return content
 
 
 def file_sha256(path: Path) -> str:

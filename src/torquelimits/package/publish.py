@@ -7,12 +7,13 @@ joint, side and limit, ``grids.parquet``, ``samples_summary.parquet``,
 Publishing is atomic: the package is written into a temporary sibling directory and
 renamed into place.  A version is never overwritten.  If it already exists, its
 *content identity* is compared with the new one: every field of the manifest except
-``created_at``, ``git`` and ``versions`` (the file hashes, the full config, the
-input-corpus hashes and row counts).  Equal identity is a no-op; a difference raises
-:class:`PackageVersionConflict`.  The git commit and library versions are provenance
-of the first publication, not content: a rerun after an unrelated commit that
-reproduces every byte must not fail, and a library change that alters any byte is
-caught by the file hashes.
+:data:`IDENTITY_EXCLUDED` (the file hashes, the content config, the input-corpus hashes and
+row counts).  Equal identity is a no-op; a difference raises :class:`PackageVersionConflict`.
+The full ``config`` and ``limits_config`` are recorded but are not identity: they hold output
+paths (``results``, ``body.cache_dir``, ``limits.models_dir``), and moving outputs does not
+change a package; ``content_config``
+(:func:`~torquelimits.package.provenance.content_config`) is the identity's config. The git
+commit and library versions are provenance of the first publication, not content.
 """
 
 from __future__ import annotations
@@ -31,10 +32,13 @@ from torquelimits.limits import coordinates as jc
 from torquelimits.limits import grids as lg
 from torquelimits.limits.fit import FittedLimit, fit_limit_models, resolve_limits_config
 from torquelimits.package.card import model_card, write_plots
-from torquelimits.package.provenance import corpus_content_hash, file_sha256, git_state, library_versions, to_jsonable
+from torquelimits.core.config import complete_config
+from torquelimits.package.provenance import (content_config, corpus_content_hash, file_sha256, git_state,
+                                             library_versions, to_jsonable)
 
 PACKAGE_FORMAT = 1
-IDENTITY_EXCLUDED = ("created_at", "git", "versions")
+#: Manifest fields that are provenance, not content (see the module docstring).
+IDENTITY_EXCLUDED = ("created_at", "git", "versions", "config", "limits_config")
 
 
 class PackageError(ValueError):
@@ -101,6 +105,7 @@ def write_package(directory: Path, fitted: Sequence[FittedLimit], coords: pd.Dat
         "sign_convention": jc.SIGN_CONVENTION,
         "hinge_axes": hinge_axes.to_dict(orient="records"),
         "limits_config": limits, "config": full_config,
+        "content_config": content_config(full_config, {k: v for k, v in limits.items() if k != "models_dir"}),
         "inputs": dict(inputs), "row_counts": dict(row_counts),
         "files": {f: file_sha256(directory / f) for f in files},
         "versions": library_versions(),
@@ -208,8 +213,8 @@ def build_and_publish(samples: pd.DataFrame, corpus_manifests: Sequence[pd.DataF
     limits_config : mapping or None
         ``limits`` config section (merged over the defaults).
     full_config : mapping
-        Whole pipeline config, stored in the manifest; its ``model.name`` and
-        ``model.version`` name the package unless the limits config does.
+        Whole pipeline config (completed from the schema and stored in the manifest); its
+        ``model.name`` and ``model.version`` name the package unless the limits config does.
     models_root : Path, optional
         Overrides ``limits.models_dir`` (default ``<config results>/models``).
     input_files : iterable of Path
@@ -224,13 +229,9 @@ def build_and_publish(samples: pd.DataFrame, corpus_manifests: Sequence[pd.DataF
         ``corpus_sha256``.
     """
     limits = resolve_limits_config(limits_config)
-    model = full_config.get("model", {}) or {}
-    name = limits["package_name"] or model.get("name")
-    version = limits["package_version"] or model.get("version")
-    if name is None or version is None:
-        raise PackageError("package name/version missing: set limits.package_name and "
-                           "limits.package_version, or model.name and model.version")
-    name, version = str(name), str(version)
+    full_config = complete_config(full_config)
+    name = str(limits["package_name"] or full_config["model"]["name"])
+    version = str(limits["package_version"] or full_config["model"]["version"])
     if not name or "/" in name or not version or "/" in version or version.startswith("."):
         raise PackageError(f"bad package name/version {name!r}/{version!r}")
     limits["package_name"], limits["package_version"] = name, version
@@ -240,7 +241,7 @@ def build_and_publish(samples: pd.DataFrame, corpus_manifests: Sequence[pd.DataF
     inputs = {"corpus_sha256": corpus_content_hash(corpus_manifests),
               "samples_files": sorted(file_sha256(Path(p)) for p in input_files)}
     if models_root is None:
-        models_root = limits["models_dir"] or Path(full_config.get("results", "results")) / "models"
+        models_root = limits["models_dir"] or Path(full_config["results"]) / "models"
     root = Path(models_root)
     destination = root / name / version
     destination.parent.mkdir(parents=True, exist_ok=True)

@@ -8,9 +8,9 @@
 from torquelimits.dynamics.qp.certificate import certify_solution
 from torquelimits.dynamics.qp.problem import DEFAULT_SOLVER_OPTIONS, FORMULATIONS, ContactQPError, mapped_qp_function
 from torquelimits.dynamics.qp.reduced import expand_reduced
-from torquelimits.dynamics.qp.solve import (DEFAULT_EPS, DEFAULT_FORCE_TOL, DEFAULT_INFEASIBLE_RTOL, QP_STATUSES,
+from torquelimits.dynamics.qp.solve import (QP_STATUSES, STATUS_FAILED, STATUS_INFEASIBLE, STATUS_NO_CONTACT, STATUS_OK,
                                             ContactSolution, solve_contact_forces, solve_group)
 
-__all__ = ["QP_STATUSES", "DEFAULT_EPS", "DEFAULT_FORCE_TOL", "DEFAULT_INFEASIBLE_RTOL", "DEFAULT_SOLVER_OPTIONS",
+__all__ = ["QP_STATUSES", "STATUS_OK", "STATUS_NO_CONTACT", "STATUS_INFEASIBLE", "STATUS_FAILED", "DEFAULT_SOLVER_OPTIONS",
            "ContactSolution", "ContactQPError", "solve_contact_forces", "solve_group", "certify_solution",
            "mapped_qp_function", "expand_reduced", "FORMULATIONS"]

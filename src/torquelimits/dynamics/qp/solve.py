@@ -23,17 +23,19 @@ from typing import Any, Mapping
 import numpy as np
 from numpy.typing import NDArray
 
+from torquelimits.core.config import config_section
 from torquelimits.dynamics.contacts import PyramidBasis, contact_jacobian, pyramid_basis
 from torquelimits.dynamics.qp.certificate import certify_solution
 from torquelimits.dynamics.qp.problem import (ContactQPError, mapped_qp_function, quiet_solver, resolve_formulation,
                                               resolve_solver_options)
 from torquelimits.dynamics.qp.reduced import expand_reduced
 
-QP_STATUSES: tuple[str, ...] = ("ok", "no_contact", "failed", "infeasible")
-DEFAULT_EPS: float = 1e-4
-#: Certified bound (N) on the error of a frame's stacked contact forces for status 'ok'.
-DEFAULT_FORCE_TOL: float = 0.1
-DEFAULT_INFEASIBLE_RTOL: float = 0.1
+#: The statuses a frame can get: solved and certified; no active contact; solved, but the contacts
+#: leave more than ``infeasible_rtol`` of the root wrench unexplained; not certified.
+STATUS_OK, STATUS_NO_CONTACT, STATUS_INFEASIBLE, STATUS_FAILED = "ok", "no_contact", "infeasible", "failed"
+QP_STATUSES: tuple[str, ...] = (STATUS_OK, STATUS_NO_CONTACT, STATUS_INFEASIBLE, STATUS_FAILED)
+#: Keyword defaults: the config schema's ``contacts`` and ``qp`` sections.
+_CONTACTS, _QP = config_section("contacts"), config_section("qp")
 _STATUS_DTYPE = "<U10"
 
 
@@ -190,15 +192,15 @@ def solve_contact_forces(
     contact_points: NDArray[np.float64],
     root_position: NDArray[np.float64],
     active: NDArray[np.bool_],
-    mu: float = 1.0,
-    sides: int = 4,
-    eps: float = DEFAULT_EPS,
-    solver: str = "daqp",
-    solver_options: Mapping[str, Any] | None = None,
-    batch: int = 1024,
+    mu: float = _CONTACTS["mu"],
+    sides: int = _CONTACTS["sides"],
+    eps: float = _QP["eps"],
+    solver: str = _QP["solver"],
+    solver_options: Mapping[str, Any] | None = _QP["solver_options"],
+    batch: int = _QP["batch"],
     threads: int = 2,
-    force_tol: float = DEFAULT_FORCE_TOL,
-    infeasible_rtol: float = DEFAULT_INFEASIBLE_RTOL,
+    force_tol: float = _QP["force_tol"],
+    infeasible_rtol: float = _QP["infeasible_rtol"],
     formulation: str = "auto",
 ) -> ContactSolution:
     """Friction-pyramid contact forces that best supply each frame's root wrench.
@@ -282,7 +284,7 @@ def solve_contact_forces(
 
     forces = np.zeros((n_frames, n_candidates, 3))
     lam_out = np.zeros((n_frames, n_candidates, n_coeffs))
-    status = np.full(n_frames, "no_contact", dtype=_STATUS_DTYPE)
+    status = np.full(n_frames, STATUS_NO_CONTACT, dtype=_STATUS_DTYPE)
     residual = wrench.copy()
     objective = np.einsum("ti,ti->t", wrench, wrench)
     force_error_bound = np.zeros(n_frames)
@@ -307,7 +309,7 @@ def solve_contact_forces(
         )
         misfit = np.linalg.norm(cert["residual"], axis=1)
         unexplained = misfit > infeasible_rtol * np.linalg.norm(wrench[frames], axis=1)
-        group_status = np.where(solved, np.where(unexplained, "infeasible", "ok"), "failed")
+        group_status = np.where(solved, np.where(unexplained, STATUS_INFEASIBLE, STATUS_OK), STATUS_FAILED)
 
         coeffs = cert["lam"].reshape(frames.size, int(n_contacts), n_coeffs)
         coeffs[~solved] = np.nan

@@ -1,0 +1,158 @@
+$schema: "https://json-schema.org/draft/2020-12/schema"
+# The one place every setting's default lives. The Snakefile validates config.yaml against this
+# file with Snakemake's `validate`, which fills the defaults in; library code and tests get the
+# same completed sections from torquelimits.core.config. Every key has a `default`; a section's
+# `default: {}` lets the defaults of its keys be filled when the section is left out.
+description: Configuration of the torquelimits workflow (config.yaml).
+type: object
+additionalProperties: false
+properties:
+  results:
+    type: string
+    default: results
+    description: Folder below which every output is written.
+  strict:
+    type: boolean
+    default: false
+    description: A bad clip fails the run (true) or is listed in the rejected-clips table (false).
+  demo:
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      path: {type: string, default: results/demo_corpus, description: Where the demo corpus is generated.}
+      seed: {type: integer, minimum: 0, default: 7}
+      frame_rate: {type: number, exclusiveMinimum: 0, maximum: 1000, default: 120.0, description: Hz.}
+      duration_s: {type: number, minimum: 4, maximum: 60, default: 6.0, description: Length of each demo clip (s); the jump and squat timelines need 4.}
+  corpora:
+    type: array
+    minItems: 1
+    description: Corpora to ingest; by default the built-in demo corpus.
+    default:
+      - {name: demo, path: results/demo_corpus, format: bvh, length_unit: 0.056444, up_axis: y,
+         subjects: results/demo_corpus/subjects.csv, shards: 2}
+    items:
+      type: object
+      additionalProperties: false
+      required: [name, path]
+      properties:
+        name: {type: string, pattern: "^[A-Za-z0-9_-]+$", description: The corpus's name in output paths.}
+        path: {type: string, description: Folder of clips, searched recursively.}
+        format: {enum: [bvh, amass], default: bvh}
+        length_unit: {type: number, exclusiveMinimum: 0, default: 1.0, description: m per file length unit (BVH).}
+        up_axis: {enum: [y, z], default: y}
+        frame_rate: {type: [number, "null"], exclusiveMinimum: 0, default: null, description: null = from the file (Hz).}
+        drop_first_frame: {enum: [auto, true, false], default: auto}
+        body_model: {type: [string, "null"], default: null, description: SMPL-family model file (AMASS).}
+        subjects: {type: [string, "null"], default: null, description: "CSV: subject,height_m,mass_kg,gender."}
+        shards: {type: integer, minimum: 1, maximum: 10000, default: 1, description: Jobs per stage for this corpus.}
+  body:
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      density: {type: number, exclusiveMinimum: 0, default: 985.0, description: Tissue density (kg/m^3), the paper's value.}
+      cache_dir: {type: string, default: results/cache/anny_bodies, description: Cache of evaluated body meshes.}
+      anny_data_dir: {type: [string, "null"], default: null, description: "Anny's model-data cache (null: $ANNY_CACHE_DIR or ~/.cache/anny)."}
+      voxel_size: {type: number, exclusiveMinimum: 0, maximum: 0.05, default: 0.004, description: "Voxel edge (m) of the interior partition into segments: 4-5 voxels across a finger, about 1e6 per body."}
+  dynamics:
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      cutoff_hz: {type: [number, "null"], exclusiveMinimum: 0, default: 6.0, description: "Zero-phase Butterworth low-pass cutoff (Hz), Winter's gait value; null = unfiltered."}
+      filter_order: {type: integer, minimum: 1, maximum: 8, default: 2, description: Butterworth order of one pass (the zero-phase filter doubles it).}
+      gravity: {type: number, exclusiveMinimum: 0, default: 9.81, description: m/s^2, acting along -Z.}
+  contacts:
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      height_tol: {type: number, exclusiveMinimum: 0, default: 0.04, description: m above the clip's ground height.}
+      speed_tol: {type: number, exclusiveMinimum: 0, default: 0.5, description: m/s (Ghoussayni et al. 2004 heel/toe threshold).}
+      ground_percentile: {type: number, minimum: 0, maximum: 50, default: 5.0, description: Percentile of the per-frame lowest point taken as the ground.}
+      mu: {type: number, exclusiveMinimum: 0, default: 1.0, description: Friction coefficient (paper).}
+      sides: {type: integer, minimum: 3, default: 4, description: Sides of the friction pyramid (paper).}
+  qp:
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      solver: {enum: [daqp, osqp, qpoases, proxqp], default: daqp, description: CasADi conic plugin.}
+      eps: {type: number, exclusiveMinimum: 0, default: 1.0e-4, description: "Weight of eps*||lambda||^2: makes the load split unique."}
+      batch: {type: integer, minimum: 1, default: 1024, description: Frames per mapped CasADi call.}
+      solver_options: {type: [object, "null"], default: null, description: Options passed to the plugin (null = the module's defaults for the solver).}
+      force_tol: {type: number, exclusiveMinimum: 0, default: 0.1, description: Largest certified force error (N) of a frame called ok.}
+      infeasible_rtol: {type: number, minimum: 0, default: 0.1, description: Unexplained share of the root wrench above which a frame is infeasible.}
+  limits:
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      package_name: {type: [string, "null"], default: null, description: null = model.name.}
+      package_version: {type: [string, "null"], default: null, description: null = model.version.}
+      models_dir: {type: [string, "null"], default: null, description: null = <results>/models.}
+      qp_status_used:
+        type: array
+        items: {enum: [ok, no_contact, infeasible]}
+        default: [ok, no_contact]
+        description: QP statuses whose frames feed the limits.
+      pool_mirrored_sides: {type: boolean, default: false, description: Model left and right together (side "pooled").}
+      joints:
+        type: [object, "null"]
+        default: null
+        description: >-
+          Model joint -> kind (hinge | ball) and per-side skeleton joint names; replaces the
+          built-in CMU set (null: torquelimits.limits.coordinates.DEFAULT_JOINTS).
+        additionalProperties:
+          type: object
+          additionalProperties: false
+          required: [kind, sides]
+          properties:
+            kind: {enum: [hinge, ball]}
+            sides: {type: object, additionalProperties: {type: string}}
+      grid:
+        type: object
+        additionalProperties: false
+        default: {}
+        properties:
+          angle_bins: {type: integer, minimum: 2, default: 29, description: Cells along the angle (paper).}
+          velocity_bins: {type: integer, minimum: 2, default: 24, description: Cells along the velocity (paper).}
+          range_percentiles: {type: array, items: {type: number, minimum: 0, maximum: 100}, minItems: 2, maxItems: 2, default: [0.5, 99.5]}
+          explicit_ranges: {type: object, default: {}, description: "joint -> {angle: [lo, hi], velocity: [lo, hi]}"}
+          top_fraction: {type: number, exclusiveMinimum: 0, maximum: 1, default: 0.1, description: Share of a cell's extreme torques averaged (paper).}
+          count_threshold: {type: integer, minimum: 1, default: 100, description: Below this many samples the top_k rule applies (paper).}
+          top_k: {type: integer, minimum: 1, default: 10, description: Extreme torques averaged in sparse cells; fewer samples leave a cell empty (paper).}
+      training:
+        type: object
+        additionalProperties: false
+        default: {}
+        properties:
+          samples_per_cell: {type: integer, minimum: 1, default: 100}
+          validation_fraction: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1, default: 0.2}
+          seed: {type: integer, minimum: 0, default: 0}
+          hidden_upper: {type: array, items: {type: integer, minimum: 1}, default: [10, 10, 10, 10]}
+          hidden_lower: {type: array, items: {type: integer, minimum: 1}, default: [10, 5]}
+          hidden_magnitude: {type: array, items: {type: integer, minimum: 1}, default: [10, 10, 10, 10]}
+          learning_rate: {type: number, exclusiveMinimum: 0, default: 0.02, description: Adam.}
+          batch_size: {type: integer, minimum: 1, default: 1024}
+          max_epochs: {type: integer, minimum: 1, default: 30}
+          patience: {type: integer, minimum: 1, default: 5, description: Epochs without validation improvement before stopping.}
+          lr_decay_factor: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1, default: 0.5}
+          lr_decay_patience: {type: integer, minimum: 0, default: 2}
+          onnx_opset: {type: integer, minimum: 13, default: 17}
+          onnx_tolerance_nm: {type: number, exclusiveMinimum: 0, default: 1.0e-4, description: Largest ONNX-torch difference (N m) on the grid.}
+      plots:
+        type: object
+        additionalProperties: false
+        default: {}
+        properties:
+          max_points: {type: integer, minimum: 0, default: 4000}
+          dpi: {type: integer, minimum: 30, default: 100}
+  model:
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      name: {type: string, pattern: "^[A-Za-z0-9._-]+$", default: torquelimits-demo}
+      version: {type: string, pattern: "^[0-9]+\\.[0-9]+\\.[0-9]+([.-][A-Za-z0-9]+)*$", default: 0.1.0}
