@@ -4,6 +4,9 @@ import numpy as np
 import pytest
 import trimesh
 
+import pyarrow.parquet as pq
+
+from torquelimits.core.tables import BODY_SEGMENTS
 from torquelimits.body.segments import (
     CMU_ANNY_SEGMENT_MAP, BodyMesh, BodyModelError, build_body_model, read_body_table,
     segment_faces, write_body_table)
@@ -94,6 +97,7 @@ def test_parquet_round_trip(tmp_path):
                                 contact_segments={"Bottom": "toe"})
     path = tmp_path / "bodies.parquet"
     write_body_table([model], path)
+    assert pq.read_schema(path).remove_metadata().equals(BODY_SEGMENTS)
     back = read_body_table(path)["s1"]
     assert back.names == model.names
     np.testing.assert_array_equal(back.parents, model.parents)

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from torquelimits.ingest.bvh import write_bvh
+from torquelimits.core.tables import MANIFEST, REJECTED_CLIPS, conform
 from torquelimits.ingest.corpus import assign_shards, build_manifest, file_sha256
 from torquelimits.core.motion import Motion, MotionError
 
@@ -40,6 +41,9 @@ def test_manifest_lists_good_clips_and_rejects_bad_ones(corpus):
     assert "09_short.bvh: clip has 2 frames" in reasons["09_short"]
     # Longest clip alone on shard 0, the other two together on shard 1.
     assert list(manifest["shard"]) == [1, 0, 1]
+    # The writer's tables are those of the schemas (conform raises otherwise).
+    conform(manifest, MANIFEST, "manifest")
+    conform(rejected, REJECTED_CLIPS, "rejected")
 
 
 def test_strict_mode_fails_on_first_bad_clip(corpus):

@@ -17,6 +17,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+import pyarrow.parquet as pq
+
+from torquelimits.core.tables import CLIP_SUMMARY, REJECTED_CLIPS, SAMPLES, conform
 from torquelimits.body.segments import BodyModel
 from torquelimits.dynamics.shard import (DynamicsSettings, clip_contacts, clip_dynamics, process_shard,
                                            samples_table, solve_dynamics)
@@ -135,6 +138,9 @@ def test_too_short_clip_and_nan_frames_are_rejected_not_nan_torques(tmp_path):
     reasons = dict(zip(rejected["clip_id"], rejected["reason"]))
     assert "s_short.bvh" in reasons["s_short"] and "frames" in reasons["s_short"]
     assert "s_nan.bvh" in reasons["s_nan"] and "NaN" in reasons["s_nan"]
+    assert pq.read_schema(out).remove_metadata().equals(SAMPLES)
+    conform(summaries, CLIP_SUMMARY, "summaries")
+    conform(rejected, REJECTED_CLIPS, "rejected")
     samples = pd.read_parquet(out)
     assert len(samples) == 120 * 7 and np.isfinite(samples[["tau_x", "tau_y", "tau_z"]].to_numpy()).all()
     with pytest.raises(MotionError):

@@ -14,9 +14,11 @@ import sys
 from pathlib import Path
 
 import pandas as pd
+import pyarrow.parquet as pq
 import pytest
 import yaml
 
+from torquelimits.core import tables
 from torquelimits.limits.coordinates import parse_joint_config
 from torquelimits.limits.fit import resolve_limits_config
 from torquelimits.package.publish import verify_package
@@ -64,6 +66,22 @@ def test_workflow_publishes_a_complete_verified_package(workflow_run):
     assert (package / "MODEL_CARD.md").is_file()
     summary = pd.read_parquet(workdir / "results" / "demo" / "clip_summary.parquet")
     assert len(summary) == 10 and (summary["frames_failed"] == 0).all()
+
+
+def test_every_table_between_stages_matches_its_schema(workflow_run):
+    workdir, _ = workflow_run
+    corpus = workdir / "results" / "demo"
+    samples = sorted(corpus.glob("samples/shard*.parquet"))
+    files = [(tables.MANIFEST, [corpus / "manifest.parquet"]),
+             (tables.REJECTED_CLIPS, [corpus / "rejected_clips.parquet", *corpus.glob("samples/shard*_rejected.parquet")]),
+             (tables.BODY_SEGMENTS, [corpus / "body" / "segments.parquet"]),
+             (tables.SAMPLES, [p for p in samples if p.stem.removeprefix("shard").isdigit()]),
+             (tables.CLIP_SUMMARY, [corpus / "clip_summary.parquet", *corpus.glob("samples/shard*_clips.parquet")]),
+             (tables.ALL_REJECTED, [corpus / "all_rejected_clips.parquet"])]
+    assert sum(len(paths) for _, paths in files) == 1 + 3 + 1 + 2 + 3 + 1
+    for schema, paths in files:
+        for path in paths:
+            assert pq.read_schema(path).remove_metadata().equals(schema), path
 
 
 def test_rerun_is_a_no_op_and_changed_content_is_refused(workflow_run):

@@ -4,13 +4,22 @@ import logging
 
 import pandas as pd
 
+from torquelimits.core.tables import ALL_REJECTED, CLIP_SUMMARY, REJECTED_CLIPS, conform, write_table
+
 logging.basicConfig(filename=snakemake.log[0], level=logging.INFO, format="%(asctime)s %(message)s")
-summary = pd.concat([pd.read_parquet(p) for p in snakemake.input.clips], ignore_index=True)
-rejected = pd.concat([pd.read_parquet(p).assign(stage=stage) for stage, paths in
+
+
+def read(path: str, schema) -> pd.DataFrame:  # noqa: ANN001 - a pyarrow schema
+    """A table written by an earlier rule, checked against its schema."""
+    return conform(pd.read_parquet(path), schema, path).to_pandas()
+
+
+summary = pd.concat([read(p, CLIP_SUMMARY) for p in snakemake.input.clips], ignore_index=True)
+rejected = pd.concat([read(p, REJECTED_CLIPS).assign(stage=stage) for stage, paths in
                       (("manifest", [snakemake.input.manifest_rejected]), ("dynamics", snakemake.input.rejected))
                       for p in paths], ignore_index=True)
-summary.sort_values("clip").to_parquet(snakemake.output.summary, index=False)
-rejected.to_parquet(snakemake.output.rejected, index=False)
+write_table(summary.sort_values("clip"), CLIP_SUMMARY, snakemake.output.summary)
+write_table(rejected, ALL_REJECTED, snakemake.output.rejected)
 if len(summary):
     logging.info("%d clips: residual force median %.1f %% BW (p95 %.1f %%), contact in %.0f %% of frames",
                  len(summary), summary["residual_force_median_pct_bw"].median(),

@@ -2,6 +2,7 @@
 
 import logging
 
+from torquelimits.core.tables import MANIFEST, REJECTED_CLIPS, write_table
 from torquelimits.ingest.corpus import build_manifest
 
 logging.basicConfig(filename=snakemake.log[0], level=logging.INFO, format="%(asctime)s %(message)s")
@@ -11,5 +12,5 @@ for row in rejected.itertuples():
     logging.warning("rejected %s: %s", row.clip_id, row.reason)
 logging.info("corpus %s: %d clips, %d frames, %d rejected", corpus["name"], len(manifest),
              manifest["frames"].sum(), len(rejected))
-manifest.to_parquet(snakemake.output.manifest, index=False)
-rejected.to_parquet(snakemake.output.rejected, index=False)
+write_table(manifest, MANIFEST, snakemake.output.manifest)
+write_table(rejected, REJECTED_CLIPS, snakemake.output.rejected)

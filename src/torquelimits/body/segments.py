@@ -26,6 +26,7 @@ from torquelimits.body.mass_properties import (
 )
 from torquelimits.core.config import config_section
 from torquelimits.core.motion import Skeleton, rest_pose
+from torquelimits.core.tables import BODY_SEGMENTS, INERTIA_COLUMNS, TableSchemaError, check_columns, write_table
 
 #: Keyword defaults: the config schema's ``body`` section (density kg/m³, voxel_size m).
 _BODY = config_section("body")
@@ -465,12 +466,11 @@ def contact_points_of_part(points: np.ndarray, kind: str, forward: np.ndarray, s
     raise BodyModelError(f"unknown contact kind {kind!r}")
 
 
-_INERTIA_COLUMNS = ("ixx", "iyy", "izz", "ixy", "ixz", "iyz")
 _INERTIA_INDEX = ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))
 
 
 def body_table(models: Sequence[BodyModel]) -> pd.DataFrame:
-    """One row per (subject, segment): the table of issue 3 (see :func:`write_body_table`)."""
+    """One row per (subject, segment): :data:`torquelimits.core.tables.BODY_SEGMENTS`."""
     rows = []
     for model in models:
         for j, name in enumerate(model.names):
@@ -478,7 +478,7 @@ def body_table(models: Sequence[BodyModel]) -> pd.DataFrame:
                        parent="" if model.parents[j] < 0 else model.names[model.parents[j]],
                        mass=model.mass[j], com_x=model.com[j, 0], com_y=model.com[j, 1],
                        com_z=model.com[j, 2])
-            for col, (a, b) in zip(_INERTIA_COLUMNS, _INERTIA_INDEX):
+            for col, (a, b) in zip(INERTIA_COLUMNS, _INERTIA_INDEX):
                 row[col] = model.inertia[j, a, b]
             points = model.contact_points.get(name, np.zeros((0, 3)))
             row.update(volume=model.volume[j], total_mass=model.total_mass, height=model.height,
@@ -491,29 +491,34 @@ def body_table(models: Sequence[BodyModel]) -> pd.DataFrame:
 def write_body_table(models: Sequence[BodyModel], path: str | Path) -> None:
     """Write body models to Parquet, one row per (subject, segment).
 
-    Columns: subject, segment, parent ("" for the root), mass kg, com_x/y/z m (segment frame),
-    ixx, iyy, izz, ixy, ixz, iyz kg·m² (about the COM, segment axes), volume m³, total_mass kg,
-    height m, density kg/m³, length_ratio, contact_points (flattened (P, 3) m, segment frame).
+    Columns (:data:`torquelimits.core.tables.BODY_SEGMENTS`): subject, segment, parent ("" for
+    the root), mass kg, com_x/y/z m (segment frame), ixx, iyy, izz, ixy, ixz, iyz kg·m² (about
+    the COM, segment axes), volume m³, total_mass kg, height m, density kg/m³, length_ratio,
+    contact_points (flattened (P, 3) m, segment frame).
     """
     subjects = [m.subject for m in models]
     if len(set(subjects)) != len(subjects):
         raise BodyModelError(f"{path}: duplicate subjects {subjects}")
-    body_table(models).to_parquet(path, index=False)
+    write_table(body_table(models), BODY_SEGMENTS, path)
 
 
 def read_body_table(path: str | Path) -> dict[str, BodyModel]:
     """Body models keyed by subject from a table written by :func:`write_body_table`."""
     try:
         table = pd.read_parquet(path)
-    except Exception as error:  # pyarrow raises several types for a corrupt file
+    except (OSError, ValueError) as error:  # pyarrow's errors for a corrupt file (ArrowInvalid is a ValueError)
         raise BodyModelError(f"{path}: cannot read body table ({error})") from None
+    try:
+        check_columns(table.columns, tuple(BODY_SEGMENTS.names), str(path))
+    except TableSchemaError as error:
+        raise BodyModelError(str(error)) from None
     models = {}
     for subject, rows in table.groupby("subject", sort=False):
         names = tuple(rows["segment"])
         index = {name: j for j, name in enumerate(names)}
         parents = np.array([index[p] if p else -1 for p in rows["parent"]], dtype=np.int64)
         inertia = np.zeros((len(rows), 3, 3))
-        for col, (a, b) in zip(_INERTIA_COLUMNS, _INERTIA_INDEX):
+        for col, (a, b) in zip(INERTIA_COLUMNS, _INERTIA_INDEX):
             inertia[:, a, b] = inertia[:, b, a] = rows[col].to_numpy()
         contacts = {name: np.asarray(p, float).reshape(-1, 3)
                     for name, p in zip(names, rows["contact_points"]) if len(p)}

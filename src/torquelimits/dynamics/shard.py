@@ -30,6 +30,7 @@ from torquelimits.body.segments import BodyModel
 from torquelimits.core.config import config_section
 from torquelimits.core.motion import Motion, MotionError, forward_kinematics
 from torquelimits.core.rotations import quaternion_log
+from torquelimits.core.tables import CLIP_SUMMARY, REJECTED_CLIPS, SAMPLES, SAMPLES_STRING_COLUMNS, conform
 from torquelimits.dynamics.contacts import GroundPlane, detect_contacts, estimate_ground
 from torquelimits.dynamics.kinematics import Kinematics, joint_kinematics
 from torquelimits.dynamics.qp import (QP_STATUSES, STATUS_FAILED, STATUS_INFEASIBLE, STATUS_NO_CONTACT,
@@ -261,7 +262,7 @@ def clip_dynamics(motion: Motion, body: BodyModel, settings: DynamicsSettings,
 
 
 def samples_table(motion: Motion, result: ClipDynamics, corpus: str) -> pa.Table:
-    """The per-(frame, joint) samples of one clip in the schema of ``docs/conventions.md``.
+    """The per-(frame, joint) samples of one clip (:data:`torquelimits.core.tables.SAMPLES`).
 
     Frames whose QP failed are left out (their torques are not numbers); the clip summary
     counts them. Built directly as an Arrow table: the string columns repeat a handful of
@@ -300,12 +301,12 @@ def samples_table(motion: Motion, result: ClipDynamics, corpus: str) -> pa.Table
         "residual_moment": per_frame(np.linalg.norm(residual[:, 3:], axis=1)),
         "qp_status": strings(list(status_values), np.repeat(status_index.astype(np.int32), len(joints))),
     }
-    return pa.table(columns)
+    return conform(pa.table(columns), SAMPLES, f"samples of {motion.clip_id}")
 
 
 def clip_summary(motion: Motion, body: BodyModel, result: ClipDynamics, corpus: str,
                  gravity: float) -> dict[str, Any]:
-    """One row of the per-clip summary: residual force as % of body weight, contact fraction.
+    """One row of the per-clip summary (:data:`torquelimits.core.tables.CLIP_SUMMARY`).
 
     ``gravity`` (m/s²) is the one the dynamics used (``DynamicsSettings.gravity``).
     """
@@ -382,7 +383,7 @@ def process_shard(manifest: pd.DataFrame, corpus: dict[str, Any], bodies: dict[s
                 if writer is None:
                     # Dictionary pages for the repeated strings only: trying them on the float
                     # columns costs 40 % of the write time and saves nothing.
-                    writer = pq.ParquetWriter(samples_path, table.schema, use_dictionary=STRING_COLUMNS)
+                    writer = pq.ParquetWriter(samples_path, SAMPLES, use_dictionary=list(SAMPLES_STRING_COLUMNS))
                 writer.write_table(table)
             summaries.append(clip_summary(motion, body, result, corpus["name"], settings.gravity))
             if log:
@@ -409,15 +410,7 @@ def process_shard(manifest: pd.DataFrame, corpus: dict[str, Any], bodies: dict[s
         if writer is not None:
             writer.close()
     if writer is None:
-        pq.write_table(SAMPLE_SCHEMA.empty_table(), samples_path)
-    return pd.DataFrame(summaries), pd.DataFrame(rejected, columns=["clip_id", "path", "reason"])
+        pq.write_table(SAMPLES.empty_table(), samples_path)
+    return (pd.DataFrame(summaries, columns=CLIP_SUMMARY.names),
+            pd.DataFrame(rejected, columns=REJECTED_CLIPS.names))
 
-
-STRING_COLUMNS = ["corpus", "clip", "subject", "joint", "qp_status"]
-SAMPLE_SCHEMA = pa.schema(
-    [("corpus", pa.string()), ("clip", pa.string()), ("subject", pa.string()), ("frame", pa.int32()),
-     ("time", pa.float64()), ("joint", pa.string())]
-    + [(f"{q}_{a}", pa.float64()) for q in ("rot", "omega", "tau") for a in "xyz"]
-    + [("n_contacts", pa.int16())] + [(c, pa.float64()) for c in ("grf_x", "grf_y", "grf_z", "residual_force",
-                                                                    "residual_moment")]
-    + [("qp_status", pa.string())])

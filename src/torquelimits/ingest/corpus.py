@@ -21,9 +21,10 @@ from torquelimits.ingest.amass import read_amass
 from torquelimits.ingest.bvh import read_bvh
 from torquelimits.core.config import corpus_config
 from torquelimits.core.motion import Motion, MotionError, check_motion
+from torquelimits.core.tables import MANIFEST, REJECTED_CLIPS
 
 CLIP_SUFFIXES = {"bvh": (".bvh",), "amass": (".npz",)}
-MANIFEST_COLUMNS = ["clip_id", "path", "sha256", "frames", "frame_rate", "duration", "subject", "shard"]
+MANIFEST_COLUMNS = MANIFEST.names  # torquelimits.core.tables.MANIFEST
 
 
 def read_clip(path: str | Path, corpus: dict[str, Any], clip_id: str | None = None,
@@ -132,5 +133,5 @@ def build_manifest(corpus: dict[str, Any], n_shards: int, strict: bool = False) 
     manifest = pd.DataFrame(rows, columns=MANIFEST_COLUMNS[:-1])
     manifest["shard"] = assign_shards(manifest["frames"].to_numpy(), n_shards) if len(manifest) else []
     manifest["shard"] = manifest["shard"].astype("int64")
-    rejected = pd.DataFrame(rejected, columns=["clip_id", "path", "reason"])
+    rejected = pd.DataFrame(rejected, columns=REJECTED_CLIPS.names)
     return manifest, rejected

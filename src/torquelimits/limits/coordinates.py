@@ -26,6 +26,7 @@ import pandas as pd
 from scipy.spatial.transform import Rotation
 
 from torquelimits.core.config import config_section
+from torquelimits.core.tables import LIMITS_SAMPLE_COLUMNS, OMEGA_COLUMNS, ROT_COLUMNS, TAU_COLUMNS
 
 HINGE = "hinge"
 BALL = "ball"
@@ -49,11 +50,8 @@ DEFAULT_JOINTS: dict[str, dict[str, Any]] = {
 #: Keyword default: the config schema's ``limits.qp_status_used``.
 DEFAULT_QP_STATUS_USED = tuple(config_section("limits")["qp_status_used"])
 
-ROT_COLUMNS = ("rot_x", "rot_y", "rot_z")
-OMEGA_COLUMNS = ("omega_x", "omega_y", "omega_z")
-TAU_COLUMNS = ("tau_x", "tau_y", "tau_z")
-REQUIRED_COLUMNS = ("corpus", "clip", "subject", "frame", "joint", "qp_status",
-                    *ROT_COLUMNS, *OMEGA_COLUMNS, *TAU_COLUMNS)
+#: The samples columns this stage reads (:data:`torquelimits.core.tables.LIMITS_SAMPLE_COLUMNS`).
+REQUIRED_COLUMNS = LIMITS_SAMPLE_COLUMNS
 
 SIGN_CONVENTION = (
     "hinge: angle = twist of the joint's local rotation about the flexion axis "
