@@ -161,7 +161,7 @@ def _bisect(target: float, measure, low: float = 0.0, high: float = 1.0, iterati
 
 def fit_anny_phenotype(skeleton: Skeleton | None = None, height: float | None = None,
                        mass: float | None = None, gender: float | None = None,
-                       density: float = config_section("body")["density"], cache_dir: str | Path | None = None,
+                       density: float = config_section("body")["density"],
                        anny_data_dir: str | Path | None = None) -> dict[str, float]:
     """Phenotype of a subject from its stature and mass, or from its skeleton.
 

@@ -19,6 +19,7 @@ import pandas as pd
 
 from torquelimits.body.mass_properties import (
     MassProperties,
+    MeshError,
     check_closed,
     combine,
     linear_transform,
@@ -185,7 +186,7 @@ def segment_mass_properties(mesh: BodyMesh, density: float = _BODY["density"],
         props, factor, _ = voxel_mass_properties(
             mesh.vertices, mesh.faces, np.asarray(mesh.weights).argmax(axis=1), len(mesh.segment_names),
             density, voxel_size, name=mesh.source)
-    except ValueError as error:
+    except MeshError as error:
         raise BodyModelError(str(error)) from None
     return props, factor
 

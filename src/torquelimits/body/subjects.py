@@ -118,7 +118,7 @@ def read_subjects_table(path: str | Path) -> dict[str, SubjectInfo]:
         raise BodyModelError(f"{path}: subjects table not found")
     try:
         table = pd.read_csv(path, dtype={"subject": str})
-    except Exception as error:  # pandas raises several types for a malformed file
+    except (OSError, ValueError) as error:  # pandas' ParserError, EmptyDataError, UnicodeDecodeError are ValueErrors
         raise BodyModelError(f"{path}: cannot read subjects table ({error})") from None
     if "subject" not in table.columns:
         raise BodyModelError(f"{path}: no 'subject' column (columns: {list(table.columns)})")

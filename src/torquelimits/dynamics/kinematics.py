@@ -286,24 +286,6 @@ def _rotation_derivatives_last(q: np.ndarray, frame_rate: float) -> tuple[np.nda
     return _three_point(forward, second_forward, second_backward, 1.0 / frame_rate)
 
 
-def rotation_derivatives(rotations: np.ndarray, frame_rate: float) -> tuple[np.ndarray, np.ndarray]:
-    """Body angular velocity and acceleration of rotation trajectories by central differences on SO(3).
-
-    Parameters
-    ----------
-    rotations : (T, ..., 4) float, unit quaternions (x, y, z, w), T >= 3
-    frame_rate : float, Hz
-
-    Returns
-    -------
-    angular_velocity : (T, ..., 3) float, rad/s, in the rotating (body) frame
-    angular_acceleration : (T, ..., 3) float, rad/s^2, derivative of the body components
-    """
-    q = np.ascontiguousarray(np.moveaxis(np.asarray(rotations, dtype=float), (0, -1), (-1, 0)))
-    omega, alpha = _rotation_derivatives_last(q, frame_rate)
-    return np.moveaxis(omega, (0, -1), (-1, 0)), np.moveaxis(alpha, (0, -1), (-1, 0))
-
-
 def position_derivatives(positions: np.ndarray, frame_rate: float) -> tuple[np.ndarray, np.ndarray]:
     """Velocity and acceleration by the same three-point stencils, (T, ...) m -> (T, ...) m/s, m/s^2."""
     x = np.moveaxis(np.asarray(positions, dtype=float), 0, -1)

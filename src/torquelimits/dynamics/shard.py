@@ -32,7 +32,7 @@ from torquelimits.core.motion import Motion, MotionError, forward_kinematics
 from torquelimits.core.rotations import quaternion_log
 from torquelimits.core.tables import CLIP_SUMMARY, REJECTED_CLIPS, SAMPLES, SAMPLES_STRING_COLUMNS, conform
 from torquelimits.dynamics.contacts import GroundPlane, detect_contacts, estimate_ground
-from torquelimits.dynamics.kinematics import Kinematics, joint_kinematics
+from torquelimits.dynamics.kinematics import Kinematics, KinematicsError, joint_kinematics
 from torquelimits.dynamics.qp import (QP_STATUSES, STATUS_FAILED, STATUS_INFEASIBLE, STATUS_NO_CONTACT,
                                        solve_contact_forces)
 from torquelimits.dynamics.rnea import external_generalized_forces, rnea
@@ -168,7 +168,7 @@ def clip_contacts(motion: Motion, body: BodyModel, settings: DynamicsSettings,
         try:
             kin = joint_kinematics(motion.root_position, motion.rotations, motion.frame_rate, settings.cutoff_hz,
                                    settings.filter_order)
-        except ValueError as exc:
+        except KinematicsError as exc:  # the clip's data (too short, NaN, not unit quaternions)
             raise MotionError(f"{where}: {exc}") from None
     with _timed(timings, "contacts"):
         segments, local_points = contact_candidates(body, skeleton.names)
@@ -403,7 +403,7 @@ def process_shard(manifest: pd.DataFrame, corpus: dict[str, Any], bodies: dict[s
                 if row.subject not in bodies:
                     raise MotionError(f"{row.path}: no body model for subject {row.subject!r}")
                 pending.append(clip_contacts(motion, bodies[row.subject], settings, timings))
-            except (MotionError, ValueError) as exc:
+            except (MotionError, OSError) as exc:  # a bad or unreadable clip; anything else is a bug
                 reject(row.clip_id, row.path, exc)
         flush()
     finally:
