@@ -51,3 +51,14 @@ def cmu_walk_dynamics(cmu_walk, cmu_walk_body):
 
     motion = read_bvh(cmu_walk, length_unit=0.0254 / 0.45)
     return motion, cmu_walk_body, clip_dynamics(motion, cmu_walk_body, DynamicsSettings.from_config({}, threads=2))
+
+
+#: Fixtures that build an Anny body (about 5 s each, 90 s on a machine without Anny's cache).
+ANNY_FIXTURES = {"anny_adult", "cmu_walk_body", "cmu_walk_dynamics"}
+
+
+def pytest_collection_modifyitems(config, items):  # noqa: ARG001 - pytest's hook signature
+    """Tests that use an Anny-building fixture are ``slow`` (``-m "not slow"`` leaves them out)."""
+    for item in items:
+        if ANNY_FIXTURES & set(getattr(item, "fixturenames", ())):
+            item.add_marker(pytest.mark.slow)

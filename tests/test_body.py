@@ -176,6 +176,7 @@ def test_contact_points_mirror_and_sit_on_the_sole(anny_adult):
     assert 0.05 < -sole.mean() < 0.12
 
 
+@pytest.mark.slow
 def test_leg_length_fit_matches_drillis_contini(cmu_skeleton):
     pytest.importorskip("anny")
     from torquelimits.body.anny import (LEG_LENGTH_PER_STATURE, anny_body_mesh, fit_anny_phenotype,

@@ -37,6 +37,7 @@ def test_subjects_table_parsing(tmp_path):
         read_subjects_table(tmp_path / "missing.csv")
 
 
+@pytest.mark.slow
 def test_cmu_subject_on_anny(tmp_path, cmu_walk):
     pytest.importorskip("anny")
     subjects = tmp_path / "subjects.csv"

@@ -46,6 +46,7 @@ def workflow_run(tmp_path_factory):
     return workdir, config
 
 
+@pytest.mark.slow
 def test_workflow_publishes_a_complete_verified_package(workflow_run):
     workdir, config = workflow_run
     package = workdir / "results" / "models" / config["model"]["name"] / config["model"]["version"]
@@ -68,6 +69,7 @@ def test_workflow_publishes_a_complete_verified_package(workflow_run):
     assert len(summary) == 10 and (summary["frames_failed"] == 0).all()
 
 
+@pytest.mark.slow
 def test_every_table_between_stages_matches_its_schema(workflow_run):
     workdir, _ = workflow_run
     corpus = workdir / "results" / "demo"
@@ -84,6 +86,7 @@ def test_every_table_between_stages_matches_its_schema(workflow_run):
             assert pq.read_schema(path).remove_metadata().equals(schema), path
 
 
+@pytest.mark.slow
 def test_rerun_is_a_no_op_and_changed_content_is_refused(workflow_run):
     workdir, config = workflow_run
     package = workdir / "results" / "models" / config["model"]["name"] / config["model"]["version"]
@@ -101,6 +104,7 @@ def test_rerun_is_a_no_op_and_changed_content_is_refused(workflow_run):
     assert after == before, "a published version must never be overwritten"
 
 
+@pytest.mark.slow
 def test_invalid_config_names_the_bad_key(tmp_path):
     config = yaml.safe_load((REPO / "config.yaml").read_text())
     config.setdefault("qp", {})["solver"] = "cvxpy"
@@ -111,6 +115,7 @@ def test_invalid_config_names_the_bad_key(tmp_path):
     assert "['qp']['solver']" in output and "cvxpy" in output
 
 
+@pytest.mark.slow
 def test_lint_is_clean():
     result = subprocess.run([*SNAKEMAKE, "--lint", "--snakefile", str(REPO / "Snakefile"), "--directory", str(REPO)],
                             capture_output=True, text=True, timeout=300)
