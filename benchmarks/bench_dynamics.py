@@ -31,7 +31,8 @@ import numpy as np
 import pandas as pd
 
 from torquelimits.body.anny import anny_body_mesh, fit_anny_phenotype
-from torquelimits.body.segments import CMU_ANNY_SEGMENT_MAP, build_body_model, read_body_table, write_body_table
+from torquelimits.body.files import read_body_table, write_body_table
+from torquelimits.body.segments import CMU_ANNY_SEGMENT_MAP, build_body_model
 from torquelimits.core.config import config_section
 from torquelimits.dynamics.qp import DEFAULT_SOLVER_OPTIONS, solve_group, mapped_qp_function
 from torquelimits.dynamics.contacts import contact_jacobian, pyramid_basis

@@ -7,9 +7,8 @@ import trimesh
 import pyarrow.parquet as pq
 
 from torquelimits.core.tables import BODY_SEGMENTS
-from torquelimits.body.segments import (
-    CMU_ANNY_SEGMENT_MAP, BodyMesh, BodyModelError, build_body_model, read_body_table,
-    segment_faces, write_body_table)
+from torquelimits.body.files import read_body_table, write_body_table
+from torquelimits.body.segments import CMU_ANNY_SEGMENT_MAP, BodyMesh, BodyModelError, build_body_model, segment_faces
 from torquelimits.core.motion import Skeleton
 from synthetic import grid_box
 

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from torquelimits.body.segments import plot_segments, write_body_table
+from torquelimits.body.files import plot_segments, write_body_table
 from torquelimits.body.subjects import build_subject_models
 
 logging.basicConfig(filename=snakemake.log[0], level=logging.INFO, format="%(asctime)s %(message)s")

@@ -4,7 +4,7 @@ import logging
 
 import pandas as pd
 
-from torquelimits.body.segments import read_body_table
+from torquelimits.body.files import read_body_table
 from torquelimits.core.tables import CLIP_SUMMARY, REJECTED_CLIPS, write_table
 from torquelimits.dynamics.shard import DynamicsSettings, process_shard
 

@@ -165,22 +165,14 @@ def fit_anny_phenotype(skeleton: Skeleton | None = None, height: float | None = 
                        anny_data_dir: str | Path | None = None) -> dict[str, float]:
     """Phenotype of a subject from its stature and mass, or from its skeleton.
 
-    Decision: with ``height`` (m) the anny height parameter is bisected until the mesh stature
-    matches it; without it, until the mesh's leg length (hip to knee to ankle joint,
-    :func:`mesh_leg_length`) matches the skeleton's (:func:`skeleton_leg_length`): mocap leg
-    lengths are reliable, whereas the CMU head End Site is not the top of the head and the
-    skeleton has no sole, so stature cannot be read off it. Joint-to-joint lengths compare like
-    with like; the earlier rule, the rest skeleton's vertical hip height against the mesh's hip
-    joint above its sole, was biased short (1.59 m for CMU 02): CMU's rest pose spreads the legs
-    by ~20° and the skeleton's lowest point (the toe joint) is not the sole. For CMU 02 the leg
-    is 0.838 m, which gives an anny body of 1.72 m (01: 0.835 m, 1.72 m); Drillis and Contini's
-    proportion (thigh + shank = 0.491 of stature) gives 1.71 m, an independent check the tests
-    make (to 3 %). The brief's 0.94 m hip height is not in the data: 0.838 m of leg plus an
-    ankle height of 0.039 H is 0.905 m, which matches the highest hip joint during the walk. With
-    ``mass`` (kg) the anny weight parameter is then bisected until volume × density matches; a
-    mass beyond anny's weight range at that height is reached with the muscle parameter at the
-    weight bound, and a mass beyond both raises :class:`BodyModelError`. Intermediate bodies
-    are not cached (only the final one is, by the caller).
+    With ``height`` (m) the anny height parameter is bisected until the mesh stature matches
+    it; without it, until the mesh's leg length (hip to knee to ankle joint,
+    :func:`mesh_leg_length`) matches the skeleton's (:func:`skeleton_leg_length`; why:
+    ``docs/decisions.md``, "Body"). With ``mass`` (kg) the anny weight parameter is then
+    bisected until volume × density matches; a mass beyond anny's weight range at that height
+    is reached with the muscle parameter at the weight bound, and a mass beyond both raises
+    :class:`BodyModelError`. Intermediate bodies are not cached (only the final one is, by the
+    caller).
 
     Returns
     -------

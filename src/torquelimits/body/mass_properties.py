@@ -213,10 +213,8 @@ def voxel_mass_properties(vertices: np.ndarray, faces: np.ndarray, vertex_labels
     enclosed volume (trimesh, divergence theorem) over the voxel volume, so that the parts add
     up to exactly ``volume × density``.
 
-    Why the interior: cutting the surface into parts and capping each cut (the earlier method)
-    loses the volume that the caps miss at junctions of three or more parts, about 12 % on a
-    human body mesh. Here every voxel goes to exactly one part, so nothing is lost and the only
-    common error is discretisation. What it costs in accuracy: (1) resolution: the voxel
+    Every voxel goes to exactly one part, so nothing is lost (why the interior, not the
+    surface: ``docs/decisions.md``, "Body"). What it costs in accuracy: (1) resolution: the voxel
     volume differs from the exact volume by O(pitch / thickness) at the surface (the reported
     factor, ~1e-3 to 1e-2 at 4 mm for a body; the fingers are the thinnest parts), and the
     centres of mass and inertias carry the same relative error before the scaling;

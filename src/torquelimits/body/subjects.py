@@ -7,9 +7,7 @@ body of the corpus's model file (``corpus["body_model"]``) shaped by the clip's 
 same file and betas from which :func:`torquelimits.ingest.amass.read_amass` built the skeleton, so the
 mesh and skeleton joints coincide.
 
-Decision: each subject's body is fitted to the skeleton of its first clip (by ``clip_id``);
-CMU and AMASS give one skeleton (one set of betas) per subject, so the choice is immaterial
-there, and reading every clip again here would repeat the manifest stage's work.
+Each subject's body is fitted to the skeleton of its first clip (by ``clip_id``).
 """
 
 from __future__ import annotations

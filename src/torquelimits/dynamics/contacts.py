@@ -70,8 +70,7 @@ def estimate_ground(
     """Estimate one clip's ground plane from its candidate contact points.
 
     Corpora are not all calibrated to z = 0, and not all floors are level in the capture
-    volume: in CMU 02_01 the planted foot climbs 4 cm over 3 m of walking (a 1-2° tilt), more
-    than a contact height tolerance can absorb. So the ground is a plane fitted per clip:
+    volume (``docs/decisions.md``, "Dynamics: contacts"), so the ground is a plane fitted per clip:
 
     1. per frame, the lowest candidate point, kept when it is (nearly) still (``speed_tol``):
        these are planted points, so flight phases and swinging feet drop out;
@@ -92,9 +91,9 @@ def estimate_ground(
         World positions (m) of the P candidate contact points in each of T frames.
     point_velocity : ndarray, shape (T, P, 3)
         Their velocities (m/s).
-    speed_tol : float, default 0.5
+    speed_tol : float, default config ``contacts.speed_tol``
         Speed (m/s) below which a lowest point counts as planted.
-    percentile : float, default 5.0
+    percentile : float, default config ``contacts.ground_percentile``
         Percentile in [0, 100] used for the plane's offset.
 
     Returns
@@ -162,19 +161,7 @@ def detect_contacts(
     A point is in contact when its height above the ground plane is ``<= height_tol``
     (points below the ground count as in contact) and its 3-D speed is ``<= speed_tol``.
 
-    Default thresholds and why:
-
-    * ``speed_tol = 0.5 m/s``: the heel/toe marker-velocity threshold of Ghoussayni et al.
-      (2004, Gait & Posture 20:266, "Assessment and validation of a simple automated method
-      for the detection of gait events and intervals"), later reused with 3-D heel
-      and toe speeds in gait-event detection. Swing
-      foot points move at 1-5 m/s, stance points near 0, so the threshold separates them
-      with margin even on low-pass filtered data.
-    * ``height_tol = 0.04 m``: a few cm, as is usual for mocap contact labelling; it has to
-      absorb the offset between the body mesh sole and the captured skeleton (~1-2 cm),
-      marker noise and the bias of :func:`estimate_ground`. Height alone cannot
-      reject swing (minimum toe clearance in gait is ~1-2 cm), the speed test does that;
-      the height test rejects still but lifted feet and hands.
+    The default thresholds (config ``contacts``) and their sources are in ``docs/decisions.md``.
 
     Parameters
     ----------
@@ -184,9 +171,9 @@ def detect_contacts(
         World linear velocities (m/s) of the same points.
     ground : GroundPlane or float
         The clip's ground (:func:`estimate_ground`); a float is a level ground at that height (m).
-    height_tol : float, default 0.04
+    height_tol : float, default config ``contacts.height_tol``
         Maximum height (m) above the ground for contact; must be >= 0.
-    speed_tol : float, default 0.5
+    speed_tol : float, default config ``contacts.speed_tol``
         Maximum speed (m/s) for contact; must be >= 0.
 
     Returns

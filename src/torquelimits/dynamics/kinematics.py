@@ -4,33 +4,17 @@ Everything here is vectorised over frames and joints; the only Python-level loop
 chart corrections of the rotation filter (one by default). Internally quaternions are held
 component-first with time last, ``(4, J, T)``, so every elementwise step is a contiguous sweep.
 
-Decisions (the spec leaves them open):
+What is computed (the reasons are in ``docs/decisions.md``, "Dynamics: kinematics"):
 
-* **Filter on the rotation group.** Quaternions are first made sign-continuous in time (each
-  frame takes the sign closest to the previous frame), then each of the four components is
-  low-pass filtered with the same zero-phase filter and the result is renormalised. Why: the
-  chordal (embedding) average followed by projection is the standard, well-conditioned way to
-  smooth rotations; it has no chart singularity (unlike filtering Euler angles or rotation
-  vectors at 180 degrees), and because every component sees the same real, zero-phase gain, a
-  rotation at constant angular velocity about a fixed axis (components are sinusoids of one
-  frequency) comes back exactly after renormalisation, away from the clip ends. One further
-  low-pass of the residual in the exponential chart around that result removes the attenuation
-  of the harmonics that the (nonlinear) quaternion embedding adds to large, fast swings (see
-  :func:`filter_rotations`); the residual is small, so the chart is far from its singularity.
-* **Filter.** A 2nd-order Butterworth run forwards and backwards (``sosfiltfilt``), i.e. the
-  4th-order zero-lag filter of the biomechanics literature (Winter, *Biomechanics and Motor
-  Control of Human Movement*, 4th ed., 2009, ch. 3). The design cutoff is corrected for the
-  double pass so that the *overall* response is -3 dB at ``cutoff_hz`` (Winter's 0.802 factor,
-  applied to the pre-warped digital frequency).
-* **Default cutoff 6 Hz** (config ``dynamics.cutoff_hz``): Winter's residual analysis for gait
-  markers gives about 6 Hz, and 6-12 Hz is the range used for marker-based kinematics; the
-  joint torques we want depend on accelerations, which amplify noise by (2 pi f)^2, so we take
-  the low end. Measured on CMU 02_01 (walking) with a crude 70 kg rod model: the vertical root
-  force stays within 0.63-1.29 body weights at 6 Hz, 0.43-1.51 at 10 Hz, and -3.5 to 4.7
-  unfiltered. Faster motions (jumps) may warrant a higher cutoff through the config key.
+* **Rotations.** Quaternions are made sign-continuous in time, each of the four components is
+  low-pass filtered with the same zero-phase filter and the result renormalised; one further
+  low-pass of the residual in the exponential chart follows (:func:`filter_rotations`).
+* **Filter.** A Butterworth of order ``filter_order`` run forwards and backwards
+  (``sosfiltfilt``), its design cutoff corrected so that the *overall* response is -3 dB at
+  ``cutoff_hz`` (config ``dynamics.cutoff_hz``; None: unfiltered).
 * **Padding.** Odd (point-reflected) extension by :func:`filter_padding` frames, at least one
-  period of the cutoff, so that most of the start-up transient falls inside the padding. A clip must have
-  more frames than the padding (:class:`ClipTooShortError` otherwise).
+  period of the cutoff. A clip must have more frames than the padding
+  (:class:`ClipTooShortError` otherwise).
 * **Derivatives.** Three-point stencils in the exponential chart centred on each frame:
   with ``u+ = log(q_t^-1 q_{t+1})`` and ``u- = log(q_{t-1}^-1 q_t)`` the body angular velocity is
   ``(u+ + u-) / (2 dt)`` and the angular acceleration ``(u+ - u-) / dt^2``, both second-order

@@ -5,19 +5,10 @@ child segment (``docs/conventions.md``). For every frame, :func:`rnea` returns t
 force ``tau = M(q) qdd + C(q, qd)`` (gravity included, optional external point forces
 subtracted) split into the root wrench and the joint torques.
 
-The unactuated residual. The paper's contact QP (Xie et al. 2023, Sec. 4) writes the root block
-as ``M[1:6, 1:6] qdd[1:6]``; that drops the coupling of the root rows to the joint
-accelerations and the Coriolis/centrifugal and gravity terms. The correct quantity that the
-contact forces must supply is the full first six rows, ``M[0:6, :] qdd + C[0:6]``, which is
-exactly what the root row of RNEA gives; :attr:`RneaResult.root_wrench` is that quantity.
-
-Implementation notes. The loop runs over bodies only; every per-body quantity is an array over
-frames stored component-major, ``(3, T)`` vectors and ``(3, 3, T)`` matrices, because the
-elementwise arithmetic on contiguous rows of length T is several times faster than batched
-small-matrix products over ``(T, 3)`` arrays. Gravity enters as an upward fictitious
-acceleration of the root (``a_root - g``), so no per-body gravity term is needed. The root's
-linear velocity never enters: the classical (not spatial) acceleration of the root origin is
-propagated, and the velocity-product terms come from the angular velocities alone.
+:attr:`RneaResult.root_wrench` is the full first six rows ``M[0:6, :] qdd + C[0:6]``, the
+wrench the contact forces must supply (not the paper's ``M[1:6, 1:6] qdd[1:6]``; see
+``docs/decisions.md``, "Dynamics: RNEA"). The loop runs over bodies only, vectorised over
+frames.
 """
 
 from __future__ import annotations

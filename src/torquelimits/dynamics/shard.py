@@ -38,8 +38,7 @@ from torquelimits.dynamics.qp import (QP_STATUSES, STATUS_FAILED, STATUS_INFEASI
 from torquelimits.dynamics.rnea import external_generalized_forces, rnea
 
 #: Frames of one subject that RNEA and the QP take at once: large enough that per-call
-#: overheads vanish (720-frame clips one by one ran the stage at 60 % of the speed of
-#: 2880-frame clips), small enough to bound memory (benchmarks/bench_dynamics.py prints it).
+#: overheads vanish, small enough to bound memory (docs/decisions.md, "Dynamics: shard driver").
 BATCH_FRAMES = 16384
 #: Feet the stage requires: a clip whose skeleton has none of them cannot stand on the ground.
 FOOT_SEGMENTS = ("LeftFoot", "RightFoot", "LeftToeBase", "RightToeBase")
@@ -195,8 +194,7 @@ def solve_dynamics(clips: list[ClipContacts], body: BodyModel, settings: Dynamic
     """Contact forces and joint torques of clips of one subject, all frames in one pass.
 
     RNEA, the QP and the torques are frame by frame, so the clips' frames are stacked and
-    processed together: per-call overheads (31 bodies, a few contact counts) are paid once per
-    batch rather than once per clip, which matters for corpora of short clips.
+    processed together (per-call overheads are paid once per batch, not once per clip).
     """
     skeleton = clips[0].motion.skeleton
     kin = _concatenate([c.kinematics for c in clips])
@@ -265,8 +263,7 @@ def samples_table(motion: Motion, result: ClipDynamics, corpus: str) -> pa.Table
     """The per-(frame, joint) samples of one clip (:data:`torquelimits.core.tables.SAMPLES`).
 
     Frames whose QP failed are left out (their torques are not numbers); the clip summary
-    counts them. Built directly as an Arrow table: the string columns repeat a handful of
-    values, which Arrow builds from dictionary indices far faster than pandas from objects.
+    counts them.
     """
     kin = result.kinematics
     n_joints = motion.skeleton.n_joints
@@ -381,8 +378,7 @@ def process_shard(manifest: pd.DataFrame, corpus: dict[str, Any], bodies: dict[s
                 table = samples_table(motion, result, corpus["name"])
             with _timed(timings, "write"):
                 if writer is None:
-                    # Dictionary pages for the repeated strings only: trying them on the float
-                    # columns costs 40 % of the write time and saves nothing.
+                    # Dictionary pages for the repeated strings only (docs/decisions.md).
                     writer = pq.ParquetWriter(samples_path, SAMPLES, use_dictionary=list(SAMPLES_STRING_COLUMNS))
                 writer.write_table(table)
             summaries.append(clip_summary(motion, body, result, corpus["name"], settings.gravity))

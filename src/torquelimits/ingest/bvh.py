@@ -141,8 +141,8 @@ def _parse_motion(text: str, n_channels: int, path: Path) -> tuple[np.ndarray, f
     except (AssertionError, IndexError, ValueError):
         raise BVHError(f"{path}: malformed MOTION header (expected 'Frames: N' and 'Frame Time: dt')") from None
     body = header[6] if len(header) > 6 else ""
-    # Fast path: pandas' C parser, 4x faster than NumPy on this text; any surprise (a row too
-    # long or short, a word, NaN) falls through to the exact token count below, which names it.
+    # Fast path: pandas' C parser (docs/decisions.md); any surprise (a row too long or short,
+    # a word, NaN) falls through to the exact token count below, which names it.
     try:
         fast = pd.read_csv(io.StringIO(body), sep=r"\s+", header=None, dtype=float, engine="c").to_numpy()
         if fast.shape == (n_frames, n_channels) and np.isfinite(fast).all():

@@ -15,6 +15,10 @@ for BVH corpora such as CMU is the T pose with straight knees and elbows; the
 straight limb is therefore zero.  Torque is positive when it acts in the
 flexion direction, so a positive torque at a positive velocity is concentric
 flexion.
+
+Over 400 lines: the joint configuration (``DEFAULT_JOINTS``, :func:`parse_joint_config`) is
+being reworked for skeleton families by the canonical-joints work, which moves it to a module
+of its own; splitting it here first would only collide with that change.
 """
 from __future__ import annotations
 

@@ -5,7 +5,7 @@ top ``top_fraction`` of its torques; a cell with fewer than ``count_threshold``
 samples uses the mean of its ``top_k`` highest instead; cells with fewer than
 ``top_k`` samples are empty.  The lower limit is the same rule on the minimum side.
 
-Decisions where the paper is silent (reasons in the function docstrings):
+Where the paper is silent (reasons in the function docstrings):
 
 * the number of samples averaged by the fraction rule is ``ceil(top_fraction * n)``,
   which equals ``top_k`` at ``n = count_threshold`` with the defaults (10% of 100), so

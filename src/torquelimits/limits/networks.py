@@ -15,13 +15,10 @@ Decisions where the paper is silent:
 * determinism: ``torch.manual_seed``, a seeded generator for the shuffles,
   ``torch.use_deterministic_algorithms(True)`` and one intra-op thread while training;
 * the networks compute in float64 (weights, buffers, tanh), with the exported interface in
-  float32 (input cast up, torque cast down at the end): onnxruntime's float32 tanh kernel
-  is an approximation whose error, multiplied by the output scale, reached 2e-4 N m on the
-  demo grids, above the 1e-4 N m agreement the package promises; in float64 both runtimes
-  agree to the final float32 rounding of the torque;
-* export uses the TorchScript exporter (``dynamo=False``) at opset 17: it is about
-  five times faster than the dynamo exporter for these tiny graphs and its bytes are
-  reproducible, which the package's identical-content check relies on.
+  float32 (input cast up, torque cast down at the end), so ONNX and torch agree to the final
+  float32 rounding of the torque;
+* export uses the TorchScript exporter (``dynamo=False``), whose bytes are reproducible
+  (reasons and measurements of both: ``docs/decisions.md``, "Limits").
 """
 from __future__ import annotations
 

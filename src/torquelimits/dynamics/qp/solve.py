@@ -222,29 +222,25 @@ def solve_contact_forces(
         World position (m) of the root joint origin.
     active : ndarray of bool, shape (T, C)
         Contact flags (e.g. :func:`contacts.detect_contacts`).
-    mu : float, default 1.0
+    mu : float, default config ``contacts.mu``
         Friction coefficient.
-    sides : int, default 4
+    sides : int, default config ``contacts.sides``
         Pyramid sides.
-    eps : float, default 1e-4
+    eps : float, default config ``qp.eps``
         Regularisation weight (docs/decisions.md), > 0.
-    solver : str, default 'daqp'
+    solver : str, default config ``qp.solver``
         CasADi conic plugin.
     solver_options : mapping or None
         ``ca.conic`` options; None uses :data:`DEFAULT_SOLVER_OPTIONS` for the solver.
         ``error_on_fail`` is always set to False (failures are caught by the certificate).
-    batch : int, default 1024
+    batch : int, default config ``qp.batch``
         Frames per mapped call (upper bound; small groups use a smaller map).
     threads : int, default 2
         Threads of the mapped evaluation.
-    force_tol : float, default 0.1
-        Largest certified force error bound (N) accepted as solved: about 1e-4 of a body
-        weight, negligible against mocap force errors, yet it rejects the 1-400 N errors that
-        loosely converged solvers (OSQP at its defaults) return while reporting success. The
-        bound comes from a duality gap, which rounding alone keeps near 1e-13 ||W||^2: on the
-        demo squat (8 contacts, 785 N) daqp's exact solutions got bounds of 0.01-0.025 N, so
-        the first default of 0.01 N rejected correct frames.
-    infeasible_rtol : float, default 0.1
+    force_tol : float, default config ``qp.force_tol``
+        Largest certified force error bound (N) accepted as solved (why 0.1 N:
+        ``docs/decisions.md``).
+    infeasible_rtol : float, default config ``qp.infeasible_rtol``
         Relative unexplained wrench above which a solved frame is ``'infeasible'``.
     formulation : {'auto', 'general', 'reduced'}, default 'auto'
         QP solved: 'auto' is 'reduced' for 4-sided pyramids; both have the same solution.
