@@ -20,6 +20,7 @@ Run:  python benchmarks/bench_dynamics.py [--frames 200000]
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import resource
 import subprocess
 import sys
@@ -35,6 +36,7 @@ from torquelimits.body.segments import CMU_ANNY_SEGMENT_MAP, build_body_model, r
 from torquelimits.dynamics.qp import DEFAULT_EPS, DEFAULT_SOLVER_OPTIONS, solve_group, mapped_qp_function
 from torquelimits.dynamics.contacts import contact_jacobian, pyramid_basis
 from torquelimits.ingest.corpus import read_clip
+from torquelimits.ingest.motion_store import MotionStore, MotionStoreWriter
 from torquelimits.demo.corpus import write_demo_corpus
 from torquelimits.dynamics.shard import DynamicsSettings, clip_dynamics, process_shard
 from torquelimits.dynamics.rnea import rnea
@@ -64,12 +66,16 @@ def build_corpus(folder: Path, n_frames: int, clip_seconds: float) -> tuple[pd.D
         models.append(model)
     body_path = folder / "bodies.parquet"
     write_body_table(models, body_path)
+    # The motion store the dynamics stage reads: the demo clips repeated until n_frames.
     rows, total, k = [], 0, 0
-    while total < n_frames:
-        path, subject, frames = paths[k % len(paths)]
-        rows.append({"clip_id": f"{path.stem}_{k:04d}", "path": str(path), "subject": subject, "frames": frames})
-        total += frames
-        k += 1
+    with MotionStoreWriter(folder / "motions.arrow", CORPUS["name"]) as store:
+        while total < n_frames:
+            path, subject, frames = paths[k % len(paths)]
+            clip_id = f"{path.stem}_{k:04d}"
+            store.write(dataclasses.replace(read_clip(path, CORPUS), clip_id=clip_id, subject=subject), "-")
+            rows.append({"clip_id": clip_id, "path": str(path), "sha256": "-", "subject": subject, "frames": frames})
+            total += frames
+            k += 1
     return pd.DataFrame(rows), body_path
 
 
@@ -77,7 +83,8 @@ def run_shard(manifest: pd.DataFrame, body_path: Path, out: Path, threads: int) 
     timings: dict[str, float] = {}
     settings = DynamicsSettings(threads=threads)
     start = time.perf_counter()
-    process_shard(manifest, CORPUS, read_body_table(body_path), settings, str(out), timings=timings)
+    store = MotionStore(body_path.parent / "motions.arrow")
+    process_shard(manifest, CORPUS, read_body_table(body_path), settings, str(out), store, timings=timings)
     return timings, time.perf_counter() - start
 
 

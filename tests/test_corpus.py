@@ -1,13 +1,19 @@
-"""Corpus listing: manifest, shards, rejected clips, strict mode."""
+"""Corpus ingest: manifest, rejected clips, strict mode, the motion store, listings and change detection."""
 
 from __future__ import annotations
+
+import os
+import shutil
 
 import numpy as np
 import pytest
 
-from torquelimits.ingest.bvh import write_bvh
-from torquelimits.ingest.corpus import assign_shards, build_manifest, file_sha256
 from torquelimits.core.motion import Motion, MotionError
+from torquelimits.ingest.bvh import read_bvh, write_bvh
+from torquelimits.ingest.corpus import CorpusChangedError, build_manifest, ingest_clips
+from torquelimits.ingest.listing import (clip_shard, file_sha256, list_corpus, listing_paths, read_shard_stamp,
+                                         write_stamps)
+from torquelimits.ingest.motion_store import MotionStore, MotionStoreError, MotionStoreWriter
 
 from test_bvh import small_motion
 
@@ -21,41 +27,165 @@ def corpus(tmp_path):
     good = (root / "07_00.bvh").read_text().splitlines()
     (root / "08_bad_truncated.bvh").write_text("\n".join(good[:-4]))
     m = small_motion()
-    rot = m.rotations.copy()
-    write_bvh(Motion(m.skeleton, m.root_position[:2], rot[:2], 100.0), root / "09_short.bvh")
+    write_bvh(Motion(m.skeleton, m.root_position[:2], m.rotations[:2], 100.0), root / "09_short.bvh")
     return {"name": "tiny", "path": str(root), "format": "bvh", "length_unit": 1.0, "up_axis": "y",
             "drop_first_frame": False, "frame_rate": None, "shards": 2}
 
 
-def test_manifest_lists_good_clips_and_rejects_bad_ones(corpus):
-    manifest, rejected = build_manifest(corpus, n_shards=2)
+def test_manifest_lists_good_clips_and_rejects_bad_ones(corpus, tmp_path):
+    manifest, rejected = build_manifest(corpus, tmp_path / "motions")
     assert list(manifest["clip_id"]) == ["07_00", "08_01", "sub/09_02"]
     assert list(manifest["frames"]) == [40, 60, 25]
     assert list(manifest["subject"]) == ["07", "08", "09"]
     np.testing.assert_allclose(manifest["duration"], [0.4, 0.6, 0.25])
     assert manifest["sha256"][0] == file_sha256(manifest["path"][0])
+    assert list(manifest["shard"]) == [clip_shard(c, 2) for c in manifest["clip_id"]]
     reasons = dict(zip(rejected["clip_id"], rejected["reason"]))
     assert set(reasons) == {"08_bad_truncated", "09_short"}
     assert "08_bad_truncated.bvh: truncated" in reasons["08_bad_truncated"]
     assert "09_short.bvh: clip has 2 frames" in reasons["09_short"]
-    # Longest clip alone on shard 0, the other two together on shard 1.
-    assert list(manifest["shard"]) == [1, 0, 1]
 
 
-def test_strict_mode_fails_on_first_bad_clip(corpus):
+def test_strict_mode_fails_on_first_bad_clip(corpus, tmp_path):
     with pytest.raises(MotionError, match="08_bad_truncated.bvh: truncated"):
-        build_manifest(corpus, n_shards=2, strict=True)
+        build_manifest(corpus, tmp_path / "motions", strict=True)
 
 
-def test_manifest_is_deterministic(corpus):
-    a, _ = build_manifest(corpus, n_shards=3)
-    b, _ = build_manifest(corpus, n_shards=3)
+def test_manifest_and_store_are_deterministic(corpus, tmp_path):
+    a, _ = build_manifest(corpus, tmp_path / "a")
+    b, _ = build_manifest(corpus, tmp_path / "b")
     assert a.equals(b)
+    for k in range(2):
+        assert (tmp_path / "a" / f"shard{k}.arrow").read_bytes() == (tmp_path / "b" / f"shard{k}.arrow").read_bytes()
 
 
-def test_shards_balance_frames():
-    frames = np.array([100, 90, 50, 40, 30, 10])
-    shard = assign_shards(frames, 2)
-    loads = np.bincount(shard, weights=frames)
-    # Longest-processing-time-first is within 4/3 of the best makespan (Graham 1969).
-    assert loads.max() <= 4 / 3 * frames.sum() / 2 and set(shard) == {0, 1}
+def test_store_gives_back_exactly_what_the_reader_read(corpus, tmp_path):
+    manifest, _ = build_manifest(corpus, tmp_path / "motions")
+    for row in manifest.itertuples():
+        store = MotionStore(tmp_path / "motions" / f"shard{row.shard}.arrow")
+        stored = store.read(row.clip_id, sha256=row.sha256)
+        direct = read_bvh(row.path, length_unit=1.0, drop_first_frame=False, clip_id=row.clip_id, subject=row.subject)
+        assert stored.skeleton.names == direct.skeleton.names
+        for name in ("parents", "offsets", "end_offsets"):
+            np.testing.assert_array_equal(getattr(stored.skeleton, name), getattr(direct.skeleton, name))
+        np.testing.assert_array_equal(stored.root_position, direct.root_position)
+        np.testing.assert_array_equal(stored.rotations, direct.rotations)
+        assert (stored.frame_rate, stored.clip_id, stored.subject, stored.source) == \
+               (direct.frame_rate, direct.clip_id, direct.subject, direct.source)
+        assert stored.meta == direct.meta
+        with pytest.raises(MotionStoreError, match="stale or was altered"):
+            store.read(row.clip_id, sha256="f" * 64)
+
+
+def test_store_keeps_reader_extras_such_as_amass_betas(tmp_path):
+    m = small_motion()
+    betas = np.linspace(-1, 1, 16)
+    motion = Motion(m.skeleton, m.root_position, m.rotations, 60.0, "s1/walk", "s1", "walk.npz",
+                    meta={"betas": betas, "gender": "female"})
+    with MotionStoreWriter(tmp_path / "s.arrow", "amass") as writer:
+        writer.write(motion, "ab" * 32)
+    back = MotionStore(tmp_path / "s.arrow").read("s1/walk")
+    np.testing.assert_array_equal(np.asarray(back.meta["betas"]), betas)
+    assert back.meta["gender"] == "female"
+
+
+def test_killed_store_write_leaves_no_file(tmp_path):
+    with pytest.raises(RuntimeError):
+        with MotionStoreWriter(tmp_path / "s.arrow", "c") as writer:
+            writer.write(small_motion(), "00" * 32)
+            raise RuntimeError("killed")
+    assert list(tmp_path.iterdir()) == []
+    (tmp_path / "junk.arrow").write_bytes(b"not arrow")
+    with pytest.raises(MotionStoreError, match="junk.arrow: not a readable motion store"):
+        MotionStore(tmp_path / "junk.arrow")
+
+
+def test_clips_keep_their_shard_when_others_are_added(corpus):
+    before = {c.clip_id: c.shard for c in list_corpus(corpus)}
+    for k in range(20):
+        write_bvh(small_motion(seed=100 + k), os.path.join(corpus["path"], "sub", f"{k + 20}_{k:02d}.bvh"))
+    after = {c.clip_id: c.shard for c in list_corpus(corpus)}
+    assert {c: after[c] for c in before} == before
+    assert set(after.values()) == {0, 1}
+
+
+def test_copies_and_links_are_counted_once_and_listed(corpus, tmp_path):
+    root = corpus["path"]
+    shutil.copyfile(os.path.join(root, "07_00.bvh"), os.path.join(root, "sub", "07_copy.bvh"))
+    os.symlink(os.path.join(root, "08_01.bvh"), os.path.join(root, "08_link.bvh"))
+    os.symlink(os.path.join(root, "sub"), os.path.join(root, "sub_link"))  # the same folder: walked once
+    os.symlink(root, os.path.join(root, "sub", "loop"))  # a link loop ends
+    clips = {c.clip_id: c for c in list_corpus(corpus)}
+    assert clips["sub/07_copy"].duplicate_of == "07_00" and clips["08_link"].duplicate_of == "08_01"
+    assert not any(c.startswith(("sub_link/", "sub/loop/")) for c in clips)
+    manifest, rejected = build_manifest(corpus, tmp_path / "motions")
+    assert list(manifest["clip_id"]) == ["07_00", "08_01", "sub/09_02"]
+    dups = rejected[rejected["duplicate_of"] != ""]
+    assert dict(zip(dups["clip_id"], dups["duplicate_of"])) == {"08_link": "08_01", "sub/07_copy": "07_00"}
+    assert all("counted once" in r for r in dups["reason"])
+
+
+def test_clip_changed_after_listing_is_caught(corpus, tmp_path):
+    clips = [c for c in list_corpus(corpus) if c.clip_id == "07_00"]
+    write_bvh(small_motion(n_frames=41), os.path.join(corpus["path"], "07_00.bvh"))
+    with pytest.raises(CorpusChangedError, match="07_00.bvh: changed since the corpus was listed"):
+        ingest_clips(corpus, clips, tmp_path / "s.arrow")
+    assert not (tmp_path / "s.arrow").exists()
+
+
+def stamp_state(paths):
+    return {p.name: (p.read_text(), p.stat().st_mtime_ns) for p in [*paths["shards"], paths["body"]]}
+
+
+def test_listing_files_change_only_with_their_clips(corpus, tmp_path):
+    results = tmp_path / "results"
+    paths = listing_paths(results, corpus)
+    write_stamps(corpus, results)
+    state = stamp_state(paths)
+    shard_of = {c.clip_id: c.shard for c in list_corpus(corpus)}
+    # Nothing changed; a touched clip (same bytes); a new empty folder: no listing file changes.
+    assert write_stamps(corpus, results) == []
+    os.utime(os.path.join(corpus["path"], "07_00.bvh"), ns=(1, 10**18))
+    os.mkdir(os.path.join(corpus["path"], "empty"))
+    assert write_stamps(corpus, results) == [] and stamp_state(paths) == state
+    # A clip edited in a subfolder: its shard's listing changes, nothing else.
+    write_bvh(small_motion(n_frames=26, seed=2), os.path.join(corpus["path"], "sub", "09_02.bvh"))
+    assert write_stamps(corpus, results) == [paths["shards"][shard_of["sub/09_02"]]]
+    # A subject's first clip: its shard's listing and the body listing (the body is built on it).
+    write_bvh(small_motion(n_frames=41), os.path.join(corpus["path"], "07_00.bvh"))
+    assert write_stamps(corpus, results) == [paths["shards"][shard_of["07_00"]], paths["body"]]
+    # A clip added two folders down: only its shard's listing.
+    os.makedirs(os.path.join(corpus["path"], "sub", "deeper"))
+    write_bvh(small_motion(seed=5), os.path.join(corpus["path"], "sub", "deeper", "07_99.bvh"))
+    new_shard = clip_shard("sub/deeper/07_99", 2)
+    assert write_stamps(corpus, results) == [paths["shards"][new_shard]]
+    assert "sub/deeper/07_99" in [r["clip_id"] for r in read_shard_stamp(paths["shards"][new_shard])]
+
+
+def test_body_listing_follows_rejected_first_clips(corpus, tmp_path):
+    """Subject 09's first clip is rejected, so its body is built on the next one: an edit of
+    that one changes the body listing once the body stage has recorded the rejection."""
+    from torquelimits.core.atomic import write_text
+    from torquelimits.ingest.listing import body_record_json
+
+    results = tmp_path / "results"
+    paths = listing_paths(results, corpus)
+    write_stamps(corpus, results)
+    sha = {c.clip_id: c.sha256 for c in list_corpus(corpus)}
+    walk = paths["body"].read_text()
+    write_text(paths["body_record"], body_record_json(walk, [("09_short", sha["09_short"])]))
+    assert write_stamps(corpus, results) == [paths["body"]]
+    assert f"09\tsub/09_02\t{sha['sub/09_02']}" in paths["body"].read_text()
+
+
+def test_recreated_listing_file_keeps_the_time_of_what_was_built_from_it(corpus, tmp_path):
+    results = tmp_path / "results"
+    paths = listing_paths(results, corpus)
+    write_stamps(corpus, results)
+    record = paths["shard_records"][0]
+    record.parent.mkdir(parents=True)
+    shutil.copyfile(paths["shards"][0], record)  # what the ingest of shard 0 does
+    os.utime(record, ns=(10**18, 10**18))
+    paths["shards"][0].unlink()
+    assert write_stamps(corpus, results) == [paths["shards"][0]]
+    assert paths["shards"][0].stat().st_mtime_ns == 10**18  # not newer than the store built from it

@@ -114,6 +114,8 @@ def test_too_short_clip_and_nan_frames_are_rejected_not_nan_torques(tmp_path):
     import pandas as pd
 
     from torquelimits.ingest.bvh import write_bvh
+    from torquelimits.ingest.corpus import build_manifest
+    from torquelimits.ingest.motion_store import MotionStore, MotionStoreError
 
     skeleton, body = standing_body()
     # BVH files of the standing body: a good one, a short one, one with NaN in a frame.
@@ -125,20 +127,25 @@ def test_too_short_clip_and_nan_frames_are_rejected_not_nan_torques(tmp_path):
     text[-10] = " ".join(["nan"] + text[-10].split()[1:])
     (tmp_path / "s_nan.bvh").write_text("\n".join(text))
     corpus = {"name": "t", "path": str(tmp_path), "format": "bvh", "length_unit": 1.0, "up_axis": "z",
-              "drop_first_frame": False}
-    manifest = pd.DataFrame({"clip_id": ["s_good", "s_short", "s_nan"],
-                             "path": [str(tmp_path / f"{c}.bvh") for c in ("s_good", "s_short", "s_nan")],
-                             "subject": ["s", "s", "s"]})
+              "drop_first_frame": False, "shards": 1}
+    # The ingest rejects the NaN clip; the dynamics stage the one too short for its filter.
+    manifest, ingest_rejected = build_manifest(corpus, tmp_path / "motions")
+    assert list(ingest_rejected["clip_id"]) == ["s_nan"] and "s_nan.bvh" in ingest_rejected["reason"][0]
+    assert "NaN" in ingest_rejected["reason"][0]
+    store = MotionStore(tmp_path / "motions" / "shard0.arrow")
     out = tmp_path / "samples.parquet"
-    summaries, rejected = process_shard(manifest, corpus, {"s": body}, DynamicsSettings(), str(out))
+    summaries, rejected = process_shard(manifest, corpus, {"s": body}, DynamicsSettings(), str(out), store)
     assert list(summaries["clip"]) == ["s_good"]
     reasons = dict(zip(rejected["clip_id"], rejected["reason"]))
-    assert "s_short.bvh" in reasons["s_short"] and "frames" in reasons["s_short"]
-    assert "s_nan.bvh" in reasons["s_nan"] and "NaN" in reasons["s_nan"]
+    assert set(reasons) == {"s_short"} and "s_short.bvh" in reasons["s_short"] and "frames" in reasons["s_short"]
     samples = pd.read_parquet(out)
     assert len(samples) == 120 * 7 and np.isfinite(samples[["tau_x", "tau_y", "tau_z"]].to_numpy()).all()
     with pytest.raises(MotionError):
-        process_shard(manifest, corpus, {"s": body}, DynamicsSettings(), str(out), strict=True)
+        process_shard(manifest, corpus, {"s": body}, DynamicsSettings(), str(out), store, strict=True)
+    # A store whose content differs from the manifest (stale or altered) stops the shard.
+    altered = manifest.assign(sha256="0" * 64)
+    with pytest.raises(MotionStoreError, match="stale or was altered"):
+        process_shard(altered, corpus, {"s": body}, DynamicsSettings(), str(out), store)
 
 
 def test_cmu_walk_mean_vertical_ground_force_is_body_weight(cmu_walk_dynamics):

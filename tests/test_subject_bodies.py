@@ -14,9 +14,20 @@ CMU = dict(name="cmu", format="bvh", length_unit=0.056444, up_axis="y", frame_ra
            drop_first_frame="auto", body_model=None, subjects=None, shards=1)
 
 
-def manifest_of(paths, subjects):
-    return pd.DataFrame({"clip_id": [p.stem for p in paths], "path": [str(p) for p in paths],
-                         "subject": subjects})
+def manifest_of(paths, subjects, corpus):
+    """(manifest, motion stores) of clips ingested as the workflow does (one store, shard 0)."""
+    from torquelimits.ingest.corpus import read_clip
+    from torquelimits.ingest.listing import file_sha256
+    from torquelimits.ingest.motion_store import MotionStore, MotionStoreWriter
+
+    store = paths[0].parent / "motions.arrow"
+    rows = []
+    with MotionStoreWriter(store, corpus["name"]) as writer:
+        for path, subject in zip(paths, subjects):
+            sha = file_sha256(path)
+            writer.write(read_clip(path, corpus, clip_id=path.stem, subject=subject), sha)
+            rows.append({"clip_id": path.stem, "path": str(path), "sha256": sha, "subject": subject, "shard": 0})
+    return pd.DataFrame(rows), {0: MotionStore(store)}
 
 
 def test_subjects_table_parsing(tmp_path):
@@ -42,8 +53,13 @@ def test_cmu_subject_on_anny(tmp_path, cmu_walk):
     subjects = tmp_path / "subjects.csv"
     subjects.write_text("subject,height_m,mass_kg,gender\n02,,,M\n")
     corpus = dict(CMU, subjects=str(subjects))
-    models, reports = build_subject_models(manifest_of([cmu_walk], ["02"]), corpus,
-                                           dict(density=RHO, cache_dir=str(tmp_path / "cache")))
+    import shutil
+
+    clip = tmp_path / cmu_walk.name
+    shutil.copyfile(cmu_walk, clip)
+    manifest, stores = manifest_of([clip], ["02"], corpus)
+    models, reports = build_subject_models(manifest, corpus, dict(density=RHO, cache_dir=str(tmp_path / "cache")),
+                                           stores)
     (model,), (report,) = models, reports
     assert model.subject == "02" and report.phenotype["gender"] == 0.0
     # Height from the leg length (no height in the table): about 1.72 m, an adult BMI.
@@ -60,7 +76,9 @@ def test_unknown_bone_names_subject_and_file(tmp_path):
                    "Xrotation Yrotation\n  End Site\n  {\n   OFFSET 0 -10 0\n  }\n }\n}\nMOTION\nFrames: 3\n"
                    "Frame Time: 0.01\n" + "0 20 0 0 0 0 0 0 0\n" * 3)
     with pytest.raises(BodyModelError, match=r"subject s9 \(.*s9_01.bvh\).*'Pelvis' is not in the segment map"):
-        build_subject_models(manifest_of([bvh], ["s9"]), dict(CMU, drop_first_frame=False), dict(density=RHO))
+        corpus = dict(CMU, drop_first_frame=False)
+        manifest, stores = manifest_of([bvh], ["s9"], corpus)
+        build_subject_models(manifest, corpus, dict(density=RHO), stores)
 
 
 def test_amass_subject_on_its_smpl_body(tmp_path):
@@ -73,7 +91,8 @@ def test_amass_subject_on_its_smpl_body(tmp_path):
     np.savez(clip, poses=np.zeros((5, 72)), trans=np.zeros((5, 3)), betas=betas, mocap_framerate=60.0)
     corpus = dict(name="amass", path=str(tmp_path), format="amass", body_model=str(model_path), frame_rate=None,
                   subjects=None, shards=1)
-    (model,), (report,) = build_subject_models(manifest_of([clip], ["s1"]), corpus, dict(density=RHO))
+    manifest, stores = manifest_of([clip], ["s1"], corpus)
+    (model,), (report,) = build_subject_models(manifest, corpus, dict(density=RHO), stores)
     # The shaped box is 1.1 x taller: mass = volume x density exactly, height from the betas.
     np.testing.assert_allclose(model.total_mass, RHO * 0.3 * 1.7 * 1.1 * 0.2, rtol=1e-9)
     np.testing.assert_allclose(model.height, 1.7 * 1.1, rtol=1e-9)
@@ -83,4 +102,4 @@ def test_amass_subject_on_its_smpl_body(tmp_path):
     np.testing.assert_allclose(ratios, 1.0, rtol=1e-9)
     bad = dict(corpus, body_model=str(tmp_path / "nope.npz"))
     with pytest.raises(BodyModelError, match="subject s1 .*walk.npz.*nope.npz"):
-        build_subject_models(manifest_of([clip], ["s1"]), bad, dict(density=RHO))
+        build_subject_models(manifest, bad, dict(density=RHO), stores)

@@ -1,10 +1,17 @@
 rule body_model:
     # One rigid-body model per subject (Anny mesh, or the corpus's SMPL-family model), 985 kg/m^3.
+    # It depends on the clips its bodies are built on and the subjects table, through the
+    # listing file listing/body.tsv; the manifest and motion stores are ancient() so that a
+    # clip edited elsewhere in the corpus does not rebuild every body (and rerun every shard).
     input:
-        manifest=f"{RESULTS}/{{corpus}}/manifest.parquet",
+        listing=f"{RESULTS}/{{corpus}}/listing/body.tsv",
+        manifest=ancient(f"{RESULTS}/{{corpus}}/manifest.parquet"),
+        rejected=ancient(f"{RESULTS}/{{corpus}}/rejected_clips.parquet"),
+        stores=lambda w: [ancient(p) for p in motion_stores(w.corpus)],
     output:
         table=f"{RESULTS}/{{corpus}}/body/segments.parquet",
         plots=directory(f"{RESULTS}/{{corpus}}/body/plots"),
+        record=f"{RESULTS}/{{corpus}}/body/clips.json",
     params:
         corpus=lambda w: CORPORA[w.corpus],
         body=config["body"],

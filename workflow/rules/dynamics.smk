@@ -1,7 +1,8 @@
 rule dynamics:
     # Contact forces and joint torques for every frame of one shard of a corpus.
     input:
-        manifest=f"{RESULTS}/{{corpus}}/manifest.parquet",
+        store=f"{RESULTS}/{{corpus}}/motions/shard{{shard}}.arrow",
+        manifest=f"{RESULTS}/{{corpus}}/motions/shard{{shard}}_manifest.parquet",
         body=f"{RESULTS}/{{corpus}}/body/segments.parquet",
     output:
         samples=f"{RESULTS}/{{corpus}}/samples/shard{{shard}}.parquet",

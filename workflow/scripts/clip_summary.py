@@ -4,13 +4,15 @@ import logging
 
 import pandas as pd
 
+from torquelimits.core.atomic import write_parquet
+
 logging.basicConfig(filename=snakemake.log[0], level=logging.INFO, format="%(asctime)s %(message)s")
 summary = pd.concat([pd.read_parquet(p) for p in snakemake.input.clips], ignore_index=True)
 rejected = pd.concat([pd.read_parquet(p).assign(stage=stage) for stage, paths in
                       (("manifest", [snakemake.input.manifest_rejected]), ("dynamics", snakemake.input.rejected))
                       for p in paths], ignore_index=True)
-summary.sort_values("clip").to_parquet(snakemake.output.summary, index=False)
-rejected.to_parquet(snakemake.output.rejected, index=False)
+write_parquet(summary.sort_values("clip"), snakemake.output.summary)
+write_parquet(rejected, snakemake.output.rejected)
 if len(summary):
     logging.info("%d clips: residual force median %.1f %% BW (p95 %.1f %%), contact in %.0f %% of frames",
                  len(summary), summary["residual_force_median_pct_bw"].median(),

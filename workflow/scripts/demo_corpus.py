@@ -2,11 +2,13 @@
 
 import logging
 
+from torquelimits.core.atomic import atomic_directory
 from torquelimits.demo.corpus import write_demo_corpus
 
 logging.basicConfig(filename=snakemake.log[0], level=logging.INFO, format="%(asctime)s %(message)s")
 demo = snakemake.params.demo
-paths = write_demo_corpus(snakemake.output.corpus, seed=int(demo.get("seed", 0)),
-                          frame_rate=float(demo.get("frame_rate", 120.0)),
-                          duration_s=float(demo.get("duration_s", 6.0)))
+with atomic_directory(snakemake.output.corpus) as tmp:  # complete or absent, never half-written
+    paths = write_demo_corpus(tmp, seed=int(demo.get("seed", 0)),
+                              frame_rate=float(demo.get("frame_rate", 120.0)),
+                              duration_s=float(demo.get("duration_s", 6.0)))
 logging.info("demo corpus: %d clips written to %s", len(paths), snakemake.output.corpus)

@@ -1,21 +1,23 @@
-"""Snakemake script: contact forces and joint torques for one shard of a corpus."""
+"""Snakemake script: contact forces and joint torques for one shard of a corpus, from its motion store."""
 
 import logging
 
 import pandas as pd
 
 from torquelimits.body.segments import read_body_table
+from torquelimits.core.atomic import write_parquet
 from torquelimits.dynamics.shard import DynamicsSettings, process_shard
+from torquelimits.ingest.motion_store import MotionStore
 
 logging.basicConfig(filename=snakemake.log[0], level=logging.INFO, format="%(asctime)s %(message)s")
 shard = int(snakemake.wildcards.shard)
-manifest = pd.read_parquet(snakemake.input.manifest)
 settings = DynamicsSettings.from_config(
     {"dynamics": snakemake.params.dynamics, "contacts": snakemake.params.contacts,
      "qp": {**snakemake.params.qp, "threads": snakemake.threads}})
-summaries, rejected = process_shard(manifest[manifest["shard"] == shard], snakemake.params.corpus,
+summaries, rejected = process_shard(pd.read_parquet(snakemake.input.manifest), snakemake.params.corpus,
                                     read_body_table(snakemake.input.body), settings, snakemake.output.samples,
-                                    strict=snakemake.params.strict, log=logging.info)
-summaries.to_parquet(snakemake.output.clips, index=False)
-rejected.to_parquet(snakemake.output.rejected, index=False)
+                                    MotionStore(snakemake.input.store), strict=snakemake.params.strict,
+                                    log=logging.info)
+write_parquet(summaries, snakemake.output.clips)
+write_parquet(rejected, snakemake.output.rejected)
 logging.info("shard %d: %d clips processed, %d rejected", shard, len(summaries), len(rejected))

@@ -1,15 +1,18 @@
-"""Snakemake script: list a corpus into a sharded manifest and a rejected-clips table."""
+"""Snakemake script: the corpus manifest and rejected clips from the shards' tables."""
 
 import logging
 
-from torquelimits.ingest.corpus import build_manifest
+import pandas as pd
 
-logging.basicConfig(filename=snakemake.log[0], level=logging.INFO, format="%(asctime)s %(message)s")
-corpus = snakemake.params.corpus
-manifest, rejected = build_manifest(corpus, corpus["shards"], strict=snakemake.params.strict)
+from torquelimits.core.atomic import write_parquet
+
+logging.basicConfig(filename=snakemake.log[0], level=logging.INFO, format="%(message)s")
+manifest = pd.concat([pd.read_parquet(p) for p in snakemake.input.manifests], ignore_index=True)
+rejected = pd.concat([pd.read_parquet(p) for p in snakemake.input.rejected], ignore_index=True)
+manifest = manifest.sort_values("clip_id", ignore_index=True)
+rejected = rejected.sort_values("clip_id", ignore_index=True)
 for row in rejected.itertuples():
     logging.warning("rejected %s: %s", row.clip_id, row.reason)
-logging.info("corpus %s: %d clips, %d frames, %d rejected", corpus["name"], len(manifest),
-             manifest["frames"].sum(), len(rejected))
-manifest.to_parquet(snakemake.output.manifest, index=False)
-rejected.to_parquet(snakemake.output.rejected, index=False)
+write_parquet(manifest, snakemake.output.manifest)
+write_parquet(rejected, snakemake.output.rejected)
+logging.info("%d clips, %d frames, %d rejected", len(manifest), manifest["frames"].sum(), len(rejected))

@@ -7,9 +7,8 @@ body of the corpus's model file (``corpus["body_model"]``) shaped by the clip's 
 same file and betas from which :func:`torquelimits.ingest.amass.read_amass` built the skeleton, so the
 mesh and skeleton joints coincide.
 
-Decision: each subject's body is fitted to the skeleton of its first clip (by ``clip_id``);
-CMU and AMASS give one skeleton (one set of betas) per subject, so the choice is immaterial
-there, and reading every clip again here would repeat the manifest stage's work.
+Each subject's body is fitted to the skeleton of its first clip (by ``clip_id``) in the
+manifest, read from the corpus's motion store (:mod:`torquelimits.ingest.motion_store`).
 """
 
 from __future__ import annotations
@@ -32,8 +31,9 @@ from torquelimits.body.segments import (
     build_body_model,
 )
 from torquelimits.body.smpl import smpl_body_mesh
-from torquelimits.core.motion import MotionError, Skeleton
+from torquelimits.core.motion import Motion, MotionError, Skeleton
 from torquelimits.ingest.corpus import read_clip
+from torquelimits.ingest.motion_store import MotionStore
 from torquelimits.ingest.smpl_model import SMPLModelError, load_smpl_model
 
 #: anny's gender axis: 0 = male, 1 = female.
@@ -176,15 +176,16 @@ def _smpl_body(skeleton: Skeleton, betas: np.ndarray, model_path: str, clip: str
                           segment_names=skeleton.names)
 
 
-def build_subject_model(subject: str, clip_path: str, corpus: Mapping[str, Any],
+def build_subject_model(subject: str, clip: Motion | str, corpus: Mapping[str, Any],
                         body_config: Mapping[str, Any], info: SubjectInfo | None = None,
                         clip_id: str | None = None) -> tuple[BodyModel, SubjectReport]:
-    """Body model of one subject on the skeleton of ``clip_path`` (see the module docstring).
+    """Body model of one subject on the skeleton of a clip (see the module docstring).
 
     Parameters
     ----------
     subject : str
-    clip_path : str, a clip of the subject, read with :func:`torquelimits.ingest.corpus.read_clip`
+    clip : a clip of the subject: its Motion (the workflow's, from the motion store), or
+        the path of its file, read with :func:`torquelimits.ingest.corpus.read_clip`
     corpus : corpus config entry (format, length_unit, up_axis, body_model, ...)
     body_config : the ``body`` config (density kg/m³, cache_dir, anny_data_dir, voxel_size m)
     info : SubjectInfo from the subjects table (BVH corpora only; AMASS bodies come from betas)
@@ -198,8 +199,10 @@ def build_subject_model(subject: str, clip_path: str, corpus: Mapping[str, Any],
     density = float(body_config.get("density", DEFAULT_DENSITY))
     voxel_size = float(body_config.get("voxel_size", DEFAULT_VOXEL_SIZE))
     fmt = corpus.get("format", "bvh")
+    clip_path = clip.source if isinstance(clip, Motion) else str(clip)
     try:
-        motion = read_clip(clip_path, dict(corpus), clip_id=clip_id, subject=subject)
+        motion = clip if isinstance(clip, Motion) else read_clip(clip, dict(corpus), clip_id=clip_id,
+                                                                 subject=subject)
         skeleton = motion.skeleton
         if fmt == "amass":
             if "betas" not in motion.meta:
@@ -229,26 +232,34 @@ def build_subject_model(subject: str, clip_path: str, corpus: Mapping[str, Any],
     return model, report
 
 
-def build_subject_models(manifest: pd.DataFrame, corpus: Mapping[str, Any], body_config: Mapping[str, Any]
-                         ) -> tuple[list[BodyModel], list[SubjectReport]]:
+def build_subject_models(manifest: pd.DataFrame, corpus: Mapping[str, Any], body_config: Mapping[str, Any],
+                         stores: Mapping[int, MotionStore]) -> tuple[list[BodyModel], list[SubjectReport]]:
     """Body models of every subject of a manifest, subjects in sorted order.
 
     Parameters
     ----------
-    manifest : DataFrame with at least clip_id, path, subject (the corpus manifest)
+    manifest : DataFrame with at least clip_id, path, sha256, subject, shard (the corpus manifest)
     corpus : corpus config entry; its ``subjects`` CSV (or null) gives height_m, mass_kg, gender
     body_config : the ``body`` config: density (kg/m³, default 985), cache_dir, anny_data_dir,
         voxel_size (m, default 0.004)
+    stores : the corpus's motion store per shard; each subject's first clip is read from
+        the store of its shard, and its content hash must match the manifest
 
     Returns
     -------
     models : list of BodyModel, one per subject
     reports : list of SubjectReport, same order
     """
+    for column in ("sha256", "shard"):
+        if column not in manifest.columns:
+            raise BodyModelError(f"manifest lacks column {column!r}")
     table = read_subjects_table(corpus["subjects"]) if corpus.get("subjects") else {}
+    rows = manifest.set_index("clip_id")
     models, reports = [], []
     for subject, (path, clip_id) in _first_clips(manifest).items():
-        model, report = build_subject_model(subject, path, corpus, body_config, table.get(subject),
+        row = rows.loc[clip_id]
+        motion = stores[int(row["shard"])].read(clip_id, sha256=str(row["sha256"]))
+        model, report = build_subject_model(subject, motion, corpus, body_config, table.get(subject),
                                             clip_id=clip_id)
         models.append(model)
         reports.append(report)

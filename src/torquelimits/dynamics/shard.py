@@ -32,7 +32,9 @@ from torquelimits.dynamics.contacts import (DEFAULT_GROUND_PERCENTILE, DEFAULT_H
                                    detect_contacts, estimate_ground)
 from torquelimits.core.rotations import quaternion_log
 from torquelimits.dynamics.kinematics import DEFAULT_CUTOFF_HZ, DEFAULT_FILTER_ORDER, Kinematics, joint_kinematics
+from torquelimits.core.atomic import atomic_path
 from torquelimits.core.motion import Motion, MotionError, forward_kinematics
+from torquelimits.ingest.motion_store import MotionStore
 from torquelimits.dynamics.rnea import external_generalized_forces, rnea
 
 #: Frames of one subject that RNEA and the QP take at once: large enough that per-call
@@ -322,7 +324,7 @@ def clip_summary(motion: Motion, body: BodyModel, result: ClipDynamics, corpus: 
 
 
 def process_shard(manifest: pd.DataFrame, corpus: dict[str, Any], bodies: dict[str, BodyModel],
-                  settings: DynamicsSettings, samples_path: str, strict: bool = False,
+                  settings: DynamicsSettings, samples_path: str, store: MotionStore, strict: bool = False,
                   log=None, timings: dict[str, float] | None = None) -> tuple[pd.DataFrame, pd.DataFrame]:
     """Run the stage on every clip of a shard, streaming samples into one Parquet file.
 
@@ -334,11 +336,14 @@ def process_shard(manifest: pd.DataFrame, corpus: dict[str, Any], bodies: dict[s
 
     Parameters
     ----------
-    manifest : the shard's rows of the corpus manifest (clip_id, path, subject, ...)
-    corpus : the corpus config entry (format, length unit, ...)
+    manifest : the shard's rows of the corpus manifest (clip_id, path, sha256, subject, ...)
+    corpus : the corpus config entry (its ``name`` goes into the samples)
     bodies : body model per subject
     settings : DynamicsSettings
-    samples_path : output Parquet file (written even when every clip is rejected)
+    samples_path : output Parquet file (written even when every clip is rejected); written
+        under a temporary name and renamed when complete
+    store : the shard's motion store (:class:`~torquelimits.ingest.motion_store.MotionStore`);
+        each clip's content hash must match its manifest row
     strict : raise on the first bad clip instead of listing it
     log : callable taking a message, optional
     timings : dict, optional; wall time per step (s) is added to it
@@ -348,8 +353,6 @@ def process_shard(manifest: pd.DataFrame, corpus: dict[str, Any], bodies: dict[s
     summaries : one row per processed clip (:func:`clip_summary`)
     rejected : clip_id, path, reason
     """
-    from torquelimits.ingest.corpus import read_clip
-
     summaries, rejected = [], []
     writer = None
     pending: list[ClipContacts] = []
@@ -375,7 +378,7 @@ def process_shard(manifest: pd.DataFrame, corpus: dict[str, Any], bodies: dict[s
                 if writer is None:
                     # Dictionary pages for the repeated strings only: trying them on the float
                     # columns costs 40 % of the write time and saves nothing.
-                    writer = pq.ParquetWriter(samples_path, table.schema, use_dictionary=STRING_COLUMNS)
+                    writer = pq.ParquetWriter(tmp, table.schema, use_dictionary=STRING_COLUMNS)
                 writer.write_table(table)
             summaries.append(clip_summary(motion, body, result, corpus["name"], settings.gravity))
             if log:
@@ -384,25 +387,31 @@ def process_shard(manifest: pd.DataFrame, corpus: dict[str, Any], bodies: dict[s
                     f"{s['residual_force_median_pct_bw']:.1f} % BW, contact in {100 * s['contact_fraction']:.0f} %")
         pending.clear()
 
-    try:
+    def process_rows() -> None:
         for row in manifest.sort_values(["subject", "clip_id"]).itertuples():
             if pending and (row.subject != pending[0].motion.subject
                             or sum(c.kinematics.n_frames for c in pending) >= BATCH_FRAMES):
                 flush()
             try:
                 with _timed(timings, "read"):
-                    motion = read_clip(row.path, corpus, clip_id=row.clip_id, subject=row.subject)
+                    motion = store.read(row.clip_id, sha256=row.sha256)
                 if row.subject not in bodies:
                     raise MotionError(f"{row.path}: no body model for subject {row.subject!r}")
                 pending.append(clip_contacts(motion, bodies[row.subject], settings, timings))
             except (MotionError, ValueError) as exc:
                 reject(row.clip_id, row.path, exc)
         flush()
-    finally:
-        if writer is not None:
-            writer.close()
-    if writer is None:
-        pq.write_table(SAMPLE_SCHEMA.empty_table(), samples_path)
+
+    # Samples go to a temporary file renamed when the shard is complete: a killed job leaves
+    # no truncated Parquet file under the final name.
+    with atomic_path(samples_path) as tmp:
+        try:
+            process_rows()
+        finally:
+            if writer is not None:
+                writer.close()
+        if writer is None:
+            pq.write_table(SAMPLE_SCHEMA.empty_table(), tmp)
     return pd.DataFrame(summaries), pd.DataFrame(rejected, columns=["clip_id", "path", "reason"])
 
 

@@ -1,4 +1,4 @@
-"""Corpora: folders of clips plus a few settings, listed once into a sharded manifest.
+"""Corpora: folders of clips plus a few settings; the ingest of one shard into the motion store.
 
 A corpus config (one entry of ``corpora`` in ``config.yaml``) has ``name``, ``path``,
 ``format`` (``bvh`` or ``amass``), ``length_unit`` (m per file unit, BVH), ``up_axis``,
@@ -9,19 +9,24 @@ height_m, mass_kg, gender) and ``shards``.
 
 from __future__ import annotations
 
-import hashlib
+from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import pandas as pd
 
+from torquelimits.core.motion import Motion, MotionError, check_motion
 from torquelimits.ingest.amass import read_amass
 from torquelimits.ingest.bvh import read_bvh
-from torquelimits.core.motion import Motion, MotionError, check_motion
+from torquelimits.ingest.listing import ClipFile, file_sha256, list_corpus
+from torquelimits.ingest.motion_store import MotionStoreWriter
 
-CLIP_SUFFIXES = {"bvh": (".bvh",), "amass": (".npz",)}
 MANIFEST_COLUMNS = ["clip_id", "path", "sha256", "frames", "frame_rate", "duration", "subject", "shard"]
+REJECTED_COLUMNS = ["clip_id", "subject", "path", "sha256", "duplicate_of", "reason"]
+
+
+class CorpusChangedError(RuntimeError):
+    """A clip file changed between the listing and its ingest (edited while the workflow ran)."""
 
 
 def read_clip(path: str | Path, corpus: dict[str, Any], clip_id: str | None = None,
@@ -49,85 +54,93 @@ def read_clip(path: str | Path, corpus: dict[str, Any], clip_id: str | None = No
     return motion
 
 
-def file_sha256(path: str | Path) -> str:
-    """Hex SHA-256 of a file's bytes."""
-    digest = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
-
-
-def list_clips(corpus: dict[str, Any]) -> list[Path]:
-    """Clip files below the corpus folder, sorted by relative path (deterministic)."""
-    root = Path(corpus["path"])
-    if not root.is_dir():
-        raise FileNotFoundError(f"corpus {corpus.get('name')!r}: folder {root} not found")
-    suffixes = CLIP_SUFFIXES[corpus.get("format", "bvh")]
-    return sorted((p for p in root.rglob("*") if p.is_file() and p.suffix.lower() in suffixes),
-                  key=lambda p: p.relative_to(root).as_posix())
-
-
-def clip_identity(path: Path, corpus: dict[str, Any]) -> tuple[str, str]:
-    """(clip id, subject) of a file: the path below the corpus folder without suffix, and the
-    CMU-style subject prefix before ``_`` (BVH) or the parent folder (AMASS)."""
-    rel = path.relative_to(Path(corpus["path"])).with_suffix("").as_posix()
-    if corpus.get("format", "bvh") == "amass":
-        subject = path.parent.name
-    else:
-        subject = path.stem.split("_")[0]
-    return rel, subject
-
-
-def assign_shards(frames: np.ndarray, n_shards: int) -> np.ndarray:
-    """Balance clips over shards by frame count: longest first onto the lightest shard.
-
-    Parameters
-    ----------
-    frames : (N,) int, frames per clip, in manifest order
-    n_shards : number of shards
-
-    Returns
-    -------
-    (N,) int, shard of each clip; ties go to the lowest shard, so the result is deterministic.
-    """
-    load = np.zeros(n_shards, dtype=np.int64)
-    shard = np.zeros(len(frames), dtype=np.int64)
-    for i in np.argsort(-np.asarray(frames), kind="stable"):
-        k = int(np.argmin(load))
-        shard[i] = k
-        load[k] += frames[i]
-    return shard
-
-
-def build_manifest(corpus: dict[str, Any], n_shards: int, strict: bool = False) -> tuple[pd.DataFrame, pd.DataFrame]:
-    """List a corpus: every clip read once, checked, hashed and given a shard.
-
-    Returns
-    -------
-    manifest : DataFrame with :data:`MANIFEST_COLUMNS`, one row per good clip
-    rejected : DataFrame with columns clip_id, path, reason, one row per bad clip
+def read_checked_clip(path: Path, corpus: Mapping[str, Any], clip_id: str, subject: str,
+                      sha256: str) -> Motion:
+    """Read a clip whose listing gave ``sha256``; the bytes read must still have that hash.
 
     Raises
     ------
     MotionError
-        With ``strict``, on the first bad clip instead of listing it as rejected.
+        The clip is unusable (the reader's or :func:`check_motion`'s reason).
+    CorpusChangedError
+        The file's content is no longer the listed one.
     """
+    before = path.stat()
+    if file_sha256(path) != sha256:
+        raise CorpusChangedError(f"{path}: changed since the corpus was listed; run the workflow again")
+    motion = read_clip(path, dict(corpus), clip_id=clip_id, subject=subject)
+    after = path.stat()
+    if (after.st_size, after.st_mtime_ns) != (before.st_size, before.st_mtime_ns):
+        raise CorpusChangedError(f"{path}: changed while it was read; run the workflow again")
+    return motion
+
+
+def ingest_clips(corpus: Mapping[str, Any], clips: Iterable[ClipFile], store_path: str | Path,
+                 strict: bool = False, log: Callable[[str], None] | None = None
+                 ) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Read clips once, check them and write the good ones to a motion store.
+
+    Parameters
+    ----------
+    corpus : corpus config entry (path, format, length_unit, up_axis, frame_rate, ...)
+    clips : the clips to ingest (usually one shard's listing), in clip-id order
+    store_path : the motion store to write (:mod:`torquelimits.ingest.motion_store`)
+    strict : raise on the first bad clip instead of listing it as rejected
+    log : callable taking a message, optional
+
+    Returns
+    -------
+    manifest : DataFrame with :data:`MANIFEST_COLUMNS`, one row per good clip
+    rejected : DataFrame with :data:`REJECTED_COLUMNS`: bad clips with the reason, and
+        duplicates (same bytes as an earlier clip), which are counted once
+    """
+    root = Path(corpus["path"])
     rows, rejected = [], []
-    for path in list_clips(corpus):
-        clip_id, subject = clip_identity(path, corpus)
-        try:
-            motion = read_clip(path, corpus, clip_id=clip_id, subject=subject)
-        except (MotionError, OSError) as exc:
-            if strict:
-                raise
-            rejected.append({"clip_id": clip_id, "path": str(path), "reason": str(exc)})
-            continue
-        rows.append({"clip_id": clip_id, "path": str(path), "sha256": file_sha256(path),
-                     "frames": motion.n_frames, "frame_rate": motion.frame_rate,
-                     "duration": motion.duration, "subject": subject})
-    manifest = pd.DataFrame(rows, columns=MANIFEST_COLUMNS[:-1])
-    manifest["shard"] = assign_shards(manifest["frames"].to_numpy(), n_shards) if len(manifest) else []
-    manifest["shard"] = manifest["shard"].astype("int64")
-    rejected = pd.DataFrame(rejected, columns=["clip_id", "path", "reason"])
-    return manifest, rejected
+    with MotionStoreWriter(store_path, corpus["name"]) as store:
+        for clip in clips:
+            path = root / clip.relpath
+            if clip.duplicate_of:
+                rejected.append({"clip_id": clip.clip_id, "subject": clip.subject, "path": str(path),
+                                 "sha256": clip.sha256, "duplicate_of": clip.duplicate_of,
+                                 "reason": f"{path}: same content as clip {clip.duplicate_of} (a copy or a link); "
+                                           "counted once"})
+                continue
+            try:
+                if clip.size < 0 or not clip.sha256:
+                    raise MotionError(f"{path}: cannot be read (a broken link or no permission)")
+                motion = read_checked_clip(path, corpus, clip.clip_id, clip.subject, clip.sha256)
+            except (MotionError, OSError) as exc:  # OSError: unreadable file (permissions, I/O)
+                if strict:
+                    raise
+                rejected.append({"clip_id": clip.clip_id, "subject": clip.subject, "path": str(path),
+                                 "sha256": clip.sha256, "duplicate_of": "", "reason": str(exc)})
+                if log:
+                    log(f"rejected {clip.clip_id}: {exc}")
+                continue
+            store.write(motion, clip.sha256)
+            rows.append({"clip_id": clip.clip_id, "path": str(path), "sha256": clip.sha256,
+                         "frames": motion.n_frames, "frame_rate": motion.frame_rate,
+                         "duration": motion.duration, "subject": clip.subject, "shard": clip.shard})
+    manifest = pd.DataFrame(rows, columns=MANIFEST_COLUMNS).astype({"frames": "int64", "shard": "int64"})
+    return manifest, pd.DataFrame(rejected, columns=REJECTED_COLUMNS)
+
+
+def build_manifest(corpus: Mapping[str, Any], store_dir: str | Path, strict: bool = False
+                   ) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Ingest a whole corpus in one process: every shard's store below ``store_dir``.
+
+    The workflow runs :func:`ingest_clips` once per shard instead; this is the same for
+    scripts and tests.
+
+    Returns
+    -------
+    manifest, rejected : as :func:`ingest_clips`, all shards, by clip id
+    """
+    clips = list_corpus(corpus)
+    manifests, rejected = [], []
+    for k in range(int(corpus["shards"])):
+        m, r = ingest_clips(corpus, [c for c in clips if c.shard == k], Path(store_dir) / f"shard{k}.arrow", strict)
+        manifests.append(m)
+        rejected.append(r)
+    return (pd.concat(manifests, ignore_index=True).sort_values("clip_id", ignore_index=True),
+            pd.concat(rejected, ignore_index=True).sort_values("clip_id", ignore_index=True))

@@ -1,0 +1,297 @@
+"""The listing of a corpus: every clip file with its size, mtime and content hash, and its shard.
+
+The workflow reruns a shard when the *content* of its clips changes, not when a folder's
+mtime does. It keeps, per corpus, small listing files ("stamps") that Snakemake compares by
+mtime: ``listing/shard<k>.tsv`` (the shard's clips, paths and SHA-256) and ``listing/body.tsv``
+(the clips the body models are built from). :func:`refresh_stamps` runs when the workflow
+starts: it lists the corpus (stat every file, hash only files whose size or mtime changed,
+reusing the hashes in ``listing/files.tsv``) and rewrites a stamp only when its text changed.
+
+A clip's shard is a hash of its clip id (:func:`clip_shard`), so clips keep their shard when
+others are added. A file whose bytes equal an earlier clip's (a copy, a symbolic link) is a
+duplicate: it is listed with ``duplicate_of`` and counted once.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from torquelimits.core.atomic import write_text
+
+CLIP_SUFFIXES = {"bvh": (".bvh",), "amass": (".npz",)}
+SHARD_STAMP_HEADER = "clip_id\tsubject\trelpath\tsize\tsha256\tduplicate_of\n"
+BODY_STAMP_HEADER = "subject\tclip_id\tsha256\n"
+FILES_HEADER = "relpath\tsize\tmtime_ns\tsha256\n"
+
+
+@dataclass(frozen=True)
+class ClipFile:
+    """One clip file of a corpus.
+
+    Attributes
+    ----------
+    clip_id : str, path below the corpus folder without suffix (``sub/02_01``)
+    subject : str, BVH: file-name prefix before ``_``; AMASS: the parent folder's name
+    relpath : str, path below the corpus folder (POSIX), as listed (links not resolved)
+    size : int, bytes
+    mtime_ns : int, modification time, ns
+    sha256 : str, hex digest of the bytes; empty when the file cannot be read
+    shard : int
+    duplicate_of : str, clip id of the first clip with the same bytes, or empty
+    """
+
+    clip_id: str
+    subject: str
+    relpath: str
+    size: int
+    mtime_ns: int
+    sha256: str
+    shard: int
+    duplicate_of: str = ""
+
+
+def file_sha256(path: str | Path) -> str:
+    """Hex SHA-256 of a file's bytes."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def clip_shard(clip_id: str, n_shards: int) -> int:
+    """Shard of a clip: the first 8 bytes of SHA-256(clip id), modulo ``n_shards``.
+
+    Depends on nothing but the clip id, so adding clips never moves others, and an
+    incremental run assigns exactly as a run from scratch.
+    """
+    return int.from_bytes(hashlib.sha256(clip_id.encode("utf-8")).digest()[:8], "big") % n_shards
+
+
+def clip_identity(relpath: str, fmt: str) -> tuple[str, str]:
+    """(clip id, subject) of a file from its path below the corpus folder (see :class:`ClipFile`)."""
+    path = Path(relpath)
+    clip_id = path.with_suffix("").as_posix()
+    subject = path.parent.name if fmt == "amass" else path.stem.split("_")[0]
+    return clip_id, subject
+
+
+def scan_files(root: str | Path, suffixes: Iterable[str]) -> list[tuple[str, int, int]]:
+    """(relpath, size, mtime_ns) of every clip file below ``root``, sorted by relpath.
+
+    Follows symbolic links to folders (each real folder visited once, so a link loop ends);
+    a broken link is listed with size -1.
+
+    Raises
+    ------
+    FileNotFoundError
+        ``root`` is not a folder.
+    """
+    root = Path(root)
+    if not root.is_dir():
+        raise FileNotFoundError(f"corpus folder {root} not found")
+    suffixes = tuple(s.lower() for s in suffixes)
+    seen, found = set(), []
+    for folder, dirs, files in os.walk(root, followlinks=True):
+        info = os.stat(folder)
+        if (info.st_dev, info.st_ino) in seen:
+            dirs[:] = []
+            continue
+        seen.add((info.st_dev, info.st_ino))
+        dirs.sort()
+        for name in files:
+            if not name.lower().endswith(suffixes) or name.startswith("."):
+                continue
+            path = Path(folder) / name
+            rel = path.relative_to(root).as_posix()
+            try:
+                stat = path.stat()
+            except OSError:  # a broken link: listed, and rejected by the ingest with the reason
+                found.append((rel, -1, 0))
+                continue
+            found.append((rel, stat.st_size, stat.st_mtime_ns))
+    return sorted(found)
+
+
+def read_files_table(path: Path) -> dict[str, tuple[int, int, str]]:
+    """relpath -> (size, mtime_ns, sha256) from a ``files.tsv`` hash cache; empty if absent."""
+    if not path.is_file():
+        return {}
+    table = {}
+    for line in path.read_text(encoding="utf-8").splitlines()[1:]:
+        rel, size, mtime, sha = line.split("\t")
+        table[rel] = (int(size), int(mtime), sha)
+    return table
+
+
+def list_corpus(corpus: Mapping[str, Any], cache: Path | None = None) -> list[ClipFile]:
+    """Every clip file of a corpus with its hash, shard and duplicate status, by clip id.
+
+    Parameters
+    ----------
+    corpus : corpus config entry (``path``, ``format``, ``shards``)
+    cache : ``files.tsv`` of an earlier listing: files whose size and mtime are unchanged
+        keep their hash instead of being read again; rewritten when the listing changed.
+    """
+    root = Path(corpus["path"])
+    fmt = corpus["format"]
+    known = read_files_table(cache) if cache is not None else {}
+    clips, rows = [], []
+    for rel, size, mtime in scan_files(root, CLIP_SUFFIXES[fmt]):
+        if size < 0:
+            sha = ""
+        elif rel in known and known[rel][:2] == (size, mtime):
+            sha = known[rel][2]
+        else:
+            try:
+                sha = file_sha256(root / rel)
+            except OSError:
+                sha = ""
+        clip_id, subject = clip_identity(rel, fmt)
+        clips.append(ClipFile(clip_id, subject, rel, size, mtime, sha, clip_shard(clip_id, int(corpus["shards"]))))
+        rows.append(f"{rel}\t{size}\t{mtime}\t{sha}\n")
+    if cache is not None:
+        text = FILES_HEADER + "".join(rows)
+        if not cache.is_file() or cache.read_text(encoding="utf-8") != text:
+            write_text(cache, text)
+    clips.sort(key=lambda c: c.clip_id)
+    first: dict[str, str] = {}
+    result = []
+    for clip in clips:
+        original = first.setdefault(clip.sha256, clip.clip_id) if clip.sha256 else clip.clip_id
+        result.append(clip if original == clip.clip_id else
+                      ClipFile(**{**clip.__dict__, "duplicate_of": original}))
+    return result
+
+
+def shard_stamp_text(clips: Iterable[ClipFile], shard: int) -> str:
+    """The listing of one shard as the ingest of that shard reads it (TSV, by clip id)."""
+    rows = [f"{c.clip_id}\t{c.subject}\t{c.relpath}\t{c.size}\t{c.sha256}\t{c.duplicate_of}\n"
+            for c in clips if c.shard == shard]
+    return SHARD_STAMP_HEADER + "".join(rows)
+
+
+def read_shard_stamp(path: str | Path) -> list[dict[str, Any]]:
+    """Rows of a shard listing: clip_id, subject, relpath, size, sha256, duplicate_of."""
+    lines = Path(path).read_text(encoding="utf-8").splitlines()
+    keys = lines[0].split("\t")
+    rows = [dict(zip(keys, line.split("\t"))) for line in lines[1:]]
+    for row in rows:
+        row["size"] = int(row["size"])
+    return rows
+
+
+def body_clip_walk(clips: Iterable[tuple[str, str, str]], rejected: set[tuple[str, str]]
+                   ) -> list[tuple[str, str, str]]:
+    """Per subject, its clips by clip id up to and including the first one not rejected.
+
+    The body of a subject is built on that clip's skeleton, so these clips (and their
+    hashes) are everything the body models depend on in the corpus.
+
+    Parameters
+    ----------
+    clips : (subject, clip_id, sha256) of every clip that is not a duplicate
+    rejected : (clip_id, sha256) of clips the ingest rejected
+
+    Returns
+    -------
+    list of (subject, clip_id, sha256), by subject then clip id
+    """
+    walk, done = [], set()
+    for subject, clip_id, sha in sorted(clips):
+        if subject in done:
+            continue
+        walk.append((subject, clip_id, sha))
+        if (clip_id, sha) not in rejected:
+            done.add(subject)
+    return walk
+
+
+def body_stamp_text(walk: Iterable[tuple[str, str, str]], subjects_sha256: str = "") -> str:
+    """Text of ``listing/body.tsv``: the :func:`body_clip_walk` and the subjects table's hash."""
+    return (f"# subjects table sha256: {subjects_sha256 or 'none'}\n" + BODY_STAMP_HEADER
+            + "".join(f"{s}\t{c}\t{h}\n" for s, c, h in walk))
+
+
+def subjects_sha256(corpus: Mapping[str, Any]) -> str:
+    """SHA-256 of the corpus's subjects table, empty without one (or when it is absent)."""
+    path = corpus.get("subjects")
+    return file_sha256(path) if path and Path(path).is_file() else ""
+
+
+def body_record_json(stamp_text: str, rejected: Iterable[tuple[str, str]]) -> str:
+    """The body stage's record (``body/clips.json``): the stamp text it was built from and
+    the clips (clip id, sha256) of that walk that the ingest rejected."""
+    return json.dumps({"stamp": stamp_text, "rejected": sorted(map(list, rejected))}, indent=1) + "\n"
+
+
+def read_body_record(path: Path) -> tuple[str | None, set[tuple[str, str]]]:
+    """(stamp text, rejected clips) of a body record; (None, empty set) when there is none."""
+    if not path.is_file():
+        return None, set()
+    record = json.loads(path.read_text(encoding="utf-8"))
+    return record["stamp"], {tuple(pair) for pair in record["rejected"]}
+
+
+def refresh_stamp(stamp: Path, text: str, record: Path | None = None, record_text: str | None = None) -> bool:
+    """Rewrite ``stamp`` when its text differs; True when it was written.
+
+    When the outputs that depend on the stamp were built from exactly ``text`` (their
+    ``record`` file says so), the new stamp gets the record's mtime, so that a stamp
+    deleted or re-created does not make Snakemake rerun work that is up to date.
+    """
+    if stamp.is_file() and stamp.read_text(encoding="utf-8") == text:
+        return False
+    write_text(stamp, text)
+    if record is not None and record_text == text and record.is_file():
+        info = record.stat()
+        os.utime(stamp, ns=(info.st_atime_ns, info.st_mtime_ns))
+    return True
+
+
+def listing_paths(results: str | Path, corpus: Mapping[str, Any]) -> dict[str, Any]:
+    """Where the listing files and the records of a corpus live below ``results``."""
+    base = Path(results) / corpus["name"]
+    n = int(corpus["shards"])
+    return {"files": base / "listing" / "files.tsv",
+            "shards": [base / "listing" / f"shard{k}.tsv" for k in range(n)],
+            "shard_records": [base / "motions" / f"shard{k}_listing.tsv" for k in range(n)],
+            "body": base / "listing" / "body.tsv",
+            "body_record": base / "body" / "clips.json"}
+
+
+def write_stamps(corpus: Mapping[str, Any], results: str | Path, only: str | int | None = None) -> list[Path]:
+    """List a corpus and refresh its stamps (see the module docstring); the stamps written.
+
+    Called when the workflow starts, for every corpus whose folder exists, and by the
+    ``listing`` rules for a corpus made by an earlier rule (the demo corpus).
+
+    Parameters
+    ----------
+    corpus : corpus config entry
+    results : the workflow's results folder
+    only : a shard number or ``"body"``: refresh that stamp only (default: all)
+    """
+    paths = listing_paths(results, corpus)
+    clips = list_corpus(corpus, cache=paths["files"])
+    written = []
+    for k, (stamp, record) in enumerate(zip(paths["shards"], paths["shard_records"])):
+        if only is not None and only != k:
+            continue
+        text = shard_stamp_text(clips, k)
+        record_text = record.read_text(encoding="utf-8") if record.is_file() else None
+        if refresh_stamp(stamp, text, record, record_text):
+            written.append(stamp)
+    if only is None or only == "body":
+        record_text, rejected = read_body_record(paths["body_record"])
+        walk = body_clip_walk([(c.subject, c.clip_id, c.sha256) for c in clips if not c.duplicate_of], rejected)
+        text = body_stamp_text(walk, subjects_sha256(corpus))
+        if refresh_stamp(paths["body"], text, paths["body_record"], record_text):
+            written.append(paths["body"])
+    return written
