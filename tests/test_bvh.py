@@ -124,6 +124,24 @@ def test_truncated_file_is_named(tmp_path):
         read_bvh(path)
 
 
+def test_file_cut_inside_a_frame_says_truncated(tmp_path):
+    good = tmp_path / "good.bvh"
+    write_bvh(small_motion(), good)
+    text = good.read_text()
+    cut = text[: text.rindex("\n", 0, len(text) - 200) + 40]  # 40 characters into a frame line
+    with pytest.raises(BVHError, match=r"cut.bvh: truncated inside the MOTION block: header says 40 frames, file has"):
+        read_bvh(_write_text(tmp_path, cut, "cut.bvh"))
+
+
+@pytest.mark.parametrize("content", [b"\x89PNG\r\n\x1a\n\x00\x00\x00\rIHDR" + bytes(range(256)),
+                                     b"PK\x03\x04" + bytes(100), "name,height\nx,1\n".encode()])
+def test_non_bvh_file_says_not_a_bvh_file(tmp_path, content):
+    path = tmp_path / "clip.bvh"
+    path.write_bytes(content)
+    with pytest.raises(BVHError, match="clip.bvh: not a BVH file"):
+        read_bvh(path)
+
+
 def test_wrong_channel_count_is_named(tmp_path):
     good = tmp_path / "good.bvh"
     write_bvh(small_motion(), good)

@@ -149,7 +149,7 @@ def test_identical_rerun_is_a_no_op_and_different_content_is_refused(published):
 def test_verify_detects_tampering(published, tmp_path):
     _, _, _, package = published
     copy = tmp_path / "copy"
-    shutil.copytree(package, copy)
+    shutil.copytree(package, copy, copy_function=shutil.copyfile)  # published files are read-only
     mp.verify_package(copy)
     data = bytearray((copy / "grids.parquet").read_bytes())
     data[len(data) // 2] ^= 0xFF

@@ -1,6 +1,7 @@
 # Names shared by the rules, the start-up checks of the config, and the corpus listings.
 from pathlib import Path
 
+from torquelimits.ingest.corpus import corpus_config_problems
 from torquelimits.ingest.listing import listing_paths, write_stamps
 
 RESULTS = config["results"]
@@ -8,35 +9,12 @@ RESULTS = config["results"]
 WORKFLOW_DIR = str(Path(workflow.basedir).resolve())
 
 
-def config_problems(config):
-    """What is wrong with a config beyond its schema: each problem names the key."""
-    problems = []
-    names = [c["name"] for c in config["corpora"]]
-    for name in sorted({n for n in names if names.count(n) > 1}):
-        problems.append(f"corpora: the name {name!r} is used by {names.count(name)} corpora; names must be unique")
-    demo_path = Path(config["demo"]["path"]).resolve()
-    for i, c in enumerate(config["corpora"]):
-        where = f"corpora[{i}] ({c['name']})"
-        if c["format"] == "amass":
-            if not c.get("body_model"):
-                problems.append(f"{where}: format amass needs body_model (an SMPL-family model file)")
-            elif not Path(c["body_model"]).is_file():
-                problems.append(f"{where}: body_model {c['body_model']} does not exist")
-        made_by_demo = Path(c["path"]).resolve() == demo_path
-        if c.get("subjects") and not Path(c["subjects"]).is_file():
-            if not (made_by_demo and Path(c["subjects"]).resolve().parent == demo_path):
-                problems.append(f"{where}: subjects table {c['subjects']} does not exist")
-        if not made_by_demo and not Path(c["path"]).is_dir():
-            problems.append(f"{where}: path {c['path']} is not a folder")
-    return problems
-
-
-CONFIG_PROBLEMS = config_problems(config)
+CONFIG_PROBLEMS = corpus_config_problems(config["corpora"], generated=[config["demo"]["path"]])
 if CONFIG_PROBLEMS:
     raise ValueError("invalid config:\n  " + "\n  ".join(CONFIG_PROBLEMS))
 
 CORPORA = {c["name"]: c for c in config["corpora"]}
-# List every corpus that exists now (a corpus made by a rule is listed by the listing rule):
+# List every corpus that exists now (the generated demo corpus is listed once it exists):
 # stat every clip, hash the changed ones, rewrite a shard's listing only when it changed, so
 # that exactly the shards with changed clips rerun.
 for _corpus in CORPORA.values():

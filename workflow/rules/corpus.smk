@@ -13,8 +13,9 @@ rule listing_shard:
         stamp=f"{RESULTS}/{{corpus}}/listing/shard{{shard}}.tsv",
     params:
         corpus=lambda w: CORPORA[w.corpus],
-        results=RESULTS,
         only=lambda w: int(w.shard),
+    conda:
+        "../../environment.yml"
     log:
         f"{RESULTS}/logs/{{corpus}}/listing_shard{{shard}}.log",
     script:
@@ -29,8 +30,9 @@ rule listing_body:
         stamp=f"{RESULTS}/{{corpus}}/listing/body.tsv",
     params:
         corpus=lambda w: CORPORA[w.corpus],
-        results=RESULTS,
         only="body",
+    conda:
+        "../../environment.yml"
     log:
         f"{RESULTS}/logs/{{corpus}}/listing_body.log",
     script:

@@ -10,6 +10,7 @@ rule limits:
     params:
         limits=config["limits"],
         config=config,
+        workflow_dir=WORKFLOW_DIR,  # its git commit goes into the package manifest
     threads: 1
     conda:
         "../../environment.yml"

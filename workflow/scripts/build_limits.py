@@ -19,6 +19,8 @@ import torch
 
 from torquelimits.limits.coordinates import REQUIRED_COLUMNS, parse_joint_config
 from torquelimits.limits.fit import resolve_limits_config
+from torquelimits.core.atomic import write_json
+from torquelimits.package.provenance import git_state
 from torquelimits.package.publish import build_and_publish
 
 
@@ -35,11 +37,12 @@ def main(snakemake) -> None:  # noqa: ANN001 - the object Snakemake injects
     samples = pd.concat([pd.read_parquet(p, columns=list(REQUIRED_COLUMNS), filters=[("joint", "in", joints)])
                          for p in samples_files], ignore_index=True)
     manifests = [pd.read_parquet(p) for p in manifest_files]
+    # The checkout that ran the workflow, not the one torquelimits was imported from.
+    workflow_dir = getattr(snakemake.params, "workflow_dir", None)
     receipt = build_and_publish(samples, manifests, dict(snakemake.params.limits),
-                                dict(snakemake.params.config), input_files=samples_files)
-    out = Path(snakemake.output.receipt)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(receipt, indent=2, sort_keys=True) + "\n", encoding="utf-8")
+                                dict(snakemake.params.config), input_files=samples_files,
+                                git=git_state(Path(workflow_dir)) if workflow_dir else None)
+    write_json(snakemake.output.receipt, receipt)
     logging.info("limits from %d samples rows: %s", len(samples), json.dumps(receipt, sort_keys=True))
 
 

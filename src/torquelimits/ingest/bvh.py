@@ -156,6 +156,10 @@ def _parse_motion(text: str, n_channels: int, path: Path) -> tuple[np.ndarray, f
     if len(values) != n_frames * n_channels:
         if len(values) % n_channels == 0 and len(values) < n_frames * n_channels:
             raise BVHError(f"{path}: truncated: header says {n_frames} frames, file has {len(values) // n_channels}")
+        per_line = [len(line.split()) for line in body.splitlines() if line.strip()]
+        if len(values) < n_frames * n_channels and all(n == n_channels for n in per_line[:-1]):
+            raise BVHError(f"{path}: truncated inside the MOTION block: header says {n_frames} frames, file has "
+                           f"{len(per_line) - 1} and {per_line[-1]} of the {n_channels} values of the next")
         raise BVHError(f"{path}: wrong channel count: {len(values)} values for {n_frames} frames of "
                        f"{n_channels} channels")
     return values.reshape(n_frames, n_channels), frame_time
@@ -249,6 +253,9 @@ def read_bvh(
         raise BVHError(f"{path}: cannot read: {exc}") from None
     if not text.strip():
         raise BVHError(f"{path}: empty file")
+    if "\x00" in text[:4096] or not text.lstrip("\ufeff \t\r\n").startswith("HIERARCHY"):
+        what = "binary content" if "\x00" in text[:4096] or "\ufffd" in text[:4096] else "does not start with HIERARCHY"
+        raise BVHError(f"{path}: not a BVH file ({what})")
     motion_at = re.search(r"^\s*MOTION\b", text, flags=re.MULTILINE)
     if motion_at is None:
         raise BVHError(f"{path}: no MOTION block (truncated file?)")

@@ -29,6 +29,32 @@ class CorpusChangedError(RuntimeError):
     """A clip file changed between the listing and its ingest (edited while the workflow ran)."""
 
 
+def corpus_config_problems(corpora: list[Mapping[str, Any]], generated: Iterable[str | Path] = ()) -> list[str]:
+    """What is wrong with the ``corpora`` config beyond its schema; each problem names the key.
+
+    Checks: names are unique, ``format: amass`` has an existing ``body_model``, a ``subjects``
+    CSV exists, the folder exists. ``generated`` are folders an earlier rule makes (the demo
+    corpus): they and the files in them may not exist yet.
+    """
+    made = [Path(p).resolve() for p in generated]
+    names = [c["name"] for c in corpora]
+    problems = [f"corpora: the name {n!r} is used by {names.count(n)} corpora; names must be unique"
+                for n in sorted({n for n in names if names.count(n) > 1})]
+    for i, c in enumerate(corpora):
+        where = f"corpora[{i}] ({c['name']})"
+        will_exist = Path(c["path"]).resolve() in made
+        if c["format"] == "amass" and not c.get("body_model"):
+            problems.append(f"{where}: format amass needs body_model (an SMPL-family model file)")
+        elif c["format"] == "amass" and not Path(c["body_model"]).is_file():
+            problems.append(f"{where}: body_model {c['body_model']} does not exist")
+        subjects = c.get("subjects")
+        if subjects and not Path(subjects).is_file() and not (will_exist and Path(subjects).resolve().parent in made):
+            problems.append(f"{where}: subjects table {subjects} does not exist")
+        if not will_exist and not Path(c["path"]).is_dir():
+            problems.append(f"{where}: path {c['path']} is not a folder")
+    return problems
+
+
 def read_clip(path: str | Path, corpus: dict[str, Any], clip_id: str | None = None,
               subject: str | None = None) -> Motion:
     """Read one clip of a corpus and check it (:func:`~torquelimits.core.motion.check_motion`).

@@ -63,7 +63,13 @@ def library_versions() -> dict[str, str]:
 
 
 def git_state(repo: Path | None = None) -> dict[str, Any]:
-    """Current commit and dirtiness of the source tree (read-only git calls)."""
+    """Commit, commit time and dirtiness of a checkout (read-only git calls).
+
+    Parameters
+    ----------
+    repo : the checkout; the workflow passes the folder of its Snakefile. Default: the
+        checkout this module was imported from (which may be another one).
+    """
     repo = Path(repo) if repo else Path(__file__).resolve().parents[3]
 
     def run(*args: str) -> str | None:
@@ -76,7 +82,8 @@ def git_state(repo: Path | None = None) -> dict[str, Any]:
 
     commit = run("rev-parse", "HEAD")
     status = run("status", "--porcelain")
-    return {"commit": commit, "dirty": None if status is None else bool(status)}
+    return {"commit": commit, "dirty": None if status is None else bool(status),
+            "commit_time": run("log", "-1", "--format=%cI") if commit else None}
 
 
 def to_jsonable(value: Any) -> Any:

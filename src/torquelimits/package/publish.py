@@ -20,6 +20,7 @@ from __future__ import annotations
 import datetime as _dt
 import json
 import os
+import re
 import shutil
 import tempfile
 from pathlib import Path
@@ -71,7 +72,7 @@ def write_package(directory: Path, fitted: Sequence[FittedLimit], coords: pd.Dat
         Filter counts from :func:`torquelimits.limits.coordinates.filter_samples`.
     hinge_axes : DataFrame
     created_at : str, optional
-        ISO time; now (UTC) by default.
+        ISO time; by default :func:`source_date` (so that a rebuild is byte-identical).
     git : mapping, optional
         ``{"commit": ..., "dirty": ...}``; read from the working tree by default.
 
@@ -97,7 +98,7 @@ def write_package(directory: Path, fitted: Sequence[FittedLimit], coords: pd.Dat
                    + ["grids.parquet", "samples_summary.parquet", "MODEL_CARD.md"])
     manifest = {
         "format": PACKAGE_FORMAT, "name": name, "version": version,
-        "created_at": created_at or _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+        "created_at": created_at if created_at is not None else source_date(git),
         "sign_convention": jc.SIGN_CONVENTION,
         "hinge_axes": hinge_axes.to_dict(orient="records"),
         "limits_config": limits, "config": full_config,
@@ -109,6 +110,21 @@ def write_package(directory: Path, fitted: Sequence[FittedLimit], coords: pd.Dat
     (directory / "manifest.json").write_text(
         json.dumps(to_jsonable(manifest), indent=2, sort_keys=True) + "\n", encoding="utf-8")
     return manifest
+
+
+def source_date(git: Mapping[str, Any] | None = None) -> str | None:
+    """The package's date: ``SOURCE_DATE_EPOCH`` (reproducible-builds convention) when set, else
+    the commit time of the checkout that ran the workflow (``git["commit_time"]``), else None.
+
+    Never the wall-clock time: two builds of the same inputs give the same bytes.
+    """
+    epoch = os.environ.get("SOURCE_DATE_EPOCH")
+    if epoch:
+        try:
+            return _dt.datetime.fromtimestamp(int(epoch), _dt.timezone.utc).isoformat(timespec="seconds")
+        except ValueError:
+            raise PackageError(f"SOURCE_DATE_EPOCH={epoch!r} is not an integer number of seconds") from None
+    return (git or {}).get("commit_time")
 
 
 def package_identity(manifest: Mapping[str, Any]) -> dict[str, Any]:
@@ -174,6 +190,7 @@ def publish_directory(staging: Path, destination: Path) -> str:
     new_manifest = verify_package(staging)
     try:
         os.rename(staging, destination)  # atomic; fails if destination exists and is not empty
+        make_read_only(destination)
         return "published"
     except OSError:
         if not destination.exists():
@@ -234,18 +251,18 @@ def build_and_publish(samples: pd.DataFrame, corpus_manifests: Sequence[pd.DataF
     if not name or "/" in name or not version or "/" in version or version.startswith("."):
         raise PackageError(f"bad package name/version {name!r}/{version!r}")
     limits["package_name"], limits["package_version"] = name, version
-    coords, axes, counts = jc.joint_coordinate_table(
-        samples, limits["joints"], limits["qp_status_used"], limits["pool_mirrored_sides"])
-    fitted = fit_limit_models(coords, limits, version, name, axes)
     inputs = {"corpus_sha256": corpus_content_hash(corpus_manifests),
               "samples_files": sorted(file_sha256(Path(p)) for p in input_files)}
     if models_root is None:
         models_root = limits["models_dir"] or Path(full_config.get("results", "results")) / "models"
-    root = Path(models_root)
-    destination = root / name / version
-    destination.parent.mkdir(parents=True, exist_ok=True)
-    staging = Path(tempfile.mkdtemp(prefix=f".{version}.staging-", dir=destination.parent))
+    destination = Path(models_root) / name / version
+    # Everything that can fail without the networks is checked before training them.
+    staging = prepare_publish(destination, {"format": PACKAGE_FORMAT, "name": name, "version": version,
+                                            "limits_config": limits, "config": full_config, "inputs": inputs})
     try:
+        coords, axes, counts = jc.joint_coordinate_table(
+            samples, limits["joints"], limits["qp_status_used"], limits["pool_mirrored_sides"])
+        fitted = fit_limit_models(coords, limits, version, name, axes)
         write_package(staging, fitted, coords, name=name, version=version, limits=limits,
                       full_config=full_config, inputs=inputs, row_counts=counts,
                       hinge_axes=axes, created_at=created_at, git=git)
@@ -256,3 +273,77 @@ def build_and_publish(samples: pd.DataFrame, corpus_manifests: Sequence[pd.DataF
     return {"name": name, "version": version, "path": str(destination), "status": status,
             "manifest_sha256": file_sha256(destination / "manifest.json"),
             "corpus_sha256": inputs["corpus_sha256"]}
+
+
+def remove_stale_staging(folder: Path) -> list[Path]:
+    """Remove the staging folders of publications whose process is gone (a killed run).
+
+    Staging folders are named ``.<version>.staging-<pid>-<random>``; one whose process no
+    longer exists on this machine is stale. Returns the folders removed.
+    """
+    removed = []
+    for path in Path(folder).glob(".*.staging-*"):
+        match = re.search(r"\.staging-(\d+)-", path.name)
+        if match and _process_alive(int(match.group(1))):
+            continue
+        shutil.rmtree(path, ignore_errors=True)
+        removed.append(path)
+    return removed
+
+
+def _process_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # exists, owned by someone else
+        return True
+    return True
+
+
+def prepare_publish(destination: Path, identity: Mapping[str, Any]) -> Path:
+    """Check that a package can be published at ``destination``; return an empty staging folder.
+
+    Checks, before any network is trained: the folder can be created and written (by
+    creating the staging folder in it), and an existing version does not differ from
+    ``identity`` (the manifest fields known before training). Stale staging folders of
+    killed runs are removed.
+
+    Parameters
+    ----------
+    destination : ``<models_dir>/<name>/<version>``
+    identity : manifest fields known before training (format, name, version, limits_config,
+        config, inputs)
+
+    Raises
+    ------
+    PackageError
+        The folder cannot be created or written.
+    PackageVersionConflict
+        The version exists and differs in one of the ``identity`` fields.
+    """
+    destination = Path(destination)
+    if destination.exists():
+        old = package_identity(verify_package(destination))
+        new = package_identity(json.loads(json.dumps(to_jsonable(dict(identity)))))
+        changed = sorted(k for k in new if old.get(k) != new[k])
+        if changed:
+            raise PackageVersionConflict(
+                f"{destination} exists with different content (fields {changed}); publish under a new "
+                "version (model.version) or remove that folder")
+    try:
+        destination.parent.mkdir(parents=True, exist_ok=True)
+        remove_stale_staging(destination.parent)
+        return Path(tempfile.mkdtemp(prefix=f".{destination.name}.staging-{os.getpid()}-", dir=destination.parent))
+    except OSError as exc:
+        raise PackageError(f"cannot publish to {destination}: {exc.strerror or exc} "
+                           f"({exc.filename or destination.parent}); choose a writable limits.models_dir "
+                           "or results folder") from None
+
+
+def make_read_only(directory: Path) -> None:
+    """A published package: folder world-readable (0755), files read-only for all (0444)."""
+    for path in Path(directory).iterdir():
+        if path.is_file():
+            path.chmod(0o444)
+    Path(directory).chmod(0o755)

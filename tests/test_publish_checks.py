@@ -1,0 +1,116 @@
+"""Publishing checks what it can before training; packages are readable, read-only, reproducible."""
+
+from __future__ import annotations
+
+import json
+import os
+import stat
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from torquelimits.package import publish as mp
+
+JOINTS = {"knee": {"kind": "hinge", "sides": {"left": "LeftLeg"}}}
+GIT = {"commit": "0" * 40, "dirty": False, "commit_time": "2026-01-02T03:04:05+00:00"}
+
+
+def samples(n: int = 3000) -> pd.DataFrame:
+    """A left knee flexing about +x with torque rising with flexion."""
+    rng = np.random.default_rng(0)
+    flexion, velocity = rng.uniform(0, 2, n), rng.normal(0, 3, n)
+    torque = 40 * flexion + rng.normal(0, 5, n)
+    zero = np.zeros(n)
+    return pd.DataFrame({
+        "corpus": "c", "clip": "c1", "subject": "s", "frame": np.arange(n, dtype=np.int32), "time": np.arange(n) / 120,
+        "joint": "LeftLeg", "rot_x": flexion, "rot_y": zero, "rot_z": zero, "omega_x": velocity, "omega_y": zero,
+        "omega_z": zero, "tau_x": torque, "tau_y": zero, "tau_z": zero, "n_contacts": np.int16(1), "grf_x": 0.0,
+        "grf_y": 0.0, "grf_z": 700.0, "residual_force": 0.0, "residual_moment": 0.0, "qp_status": "ok"})
+
+
+def limits(models_dir, seed: int = 0) -> dict:
+    return {"package_name": "p", "package_version": "1.0.0", "models_dir": str(models_dir), "joints": JOINTS,
+            "grid": {"angle_bins": 6, "velocity_bins": 4},
+            "training": {"samples_per_cell": 10, "max_epochs": 2, "seed": seed},
+            "plots": {"max_points": 100, "dpi": 30}}
+
+
+MANIFESTS = [pd.DataFrame({"clip_id": ["c1"], "sha256": ["a" * 64]})]
+
+
+def publish(models_dir, seed: int = 0, **kwargs) -> dict:
+    return mp.build_and_publish(samples(), MANIFESTS, limits(models_dir, seed), {"results": "r"}, git=GIT, **kwargs)
+
+
+@pytest.fixture(scope="module")
+def published(tmp_path_factory):
+    models = tmp_path_factory.mktemp("models")
+    receipt = publish(models)
+    return models, receipt
+
+
+def test_version_conflict_is_found_before_training(published, monkeypatch):
+    models, receipt = published
+
+    def no_training(*args, **kwargs):
+        raise AssertionError("trained although the version conflicts")
+
+    monkeypatch.setattr(mp, "fit_limit_models", no_training)
+    with pytest.raises(mp.PackageVersionConflict, match=r"1.0.0 exists with different content \(fields \['limits_config'\]"):
+        publish(models, seed=1)
+    assert sorted(p.name for p in (models / "p").iterdir()) == ["1.0.0"]
+
+
+def test_unwritable_models_folder_is_a_clear_error_before_training(tmp_path, monkeypatch):
+    monkeypatch.setattr(mp, "fit_limit_models", lambda *a, **k: pytest.fail("trained"))
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    with pytest.raises(mp.PackageError, match=r"cannot publish to .*file/models/p/1.0.0: Not a directory"):
+        publish(blocker / "models")
+    if os.geteuid() == 0:
+        pytest.skip("running as root: a read-only folder is writable to root (the check above still ran)")
+    locked = tmp_path / "locked"
+    locked.mkdir(mode=0o555)
+    with pytest.raises(mp.PackageError, match=r"cannot publish to .*locked/p/1.0.0: Permission denied"):
+        publish(locked)
+
+
+def test_stale_staging_folders_of_killed_runs_are_removed(published):
+    models, _ = published
+    stale = models / "p" / ".1.0.0.staging-999999999-abc"  # no such process
+    old_style = models / "p" / ".1.0.0.staging-xyz"
+    live = models / "p" / f".1.0.0.staging-{os.getpid()}-def"  # a publication in progress
+    for folder in (stale, old_style, live):
+        folder.mkdir()
+        (folder / "grids.parquet").write_bytes(b"half written")
+    assert publish(models)["status"] == "unchanged"
+    assert not stale.exists() and not old_style.exists() and live.exists()
+
+
+def test_published_package_is_world_readable_and_read_only(published):
+    models, receipt = published
+    package = models / "p" / "1.0.0"
+    assert stat.S_IMODE(package.stat().st_mode) == 0o755
+    assert {stat.S_IMODE(p.stat().st_mode) for p in package.iterdir()} == {0o444}
+
+
+def test_package_bytes_do_not_depend_on_the_time(tmp_path, monkeypatch):
+    """Two builds from the same inputs are byte-identical, manifest included."""
+    monkeypatch.delenv("SOURCE_DATE_EPOCH", raising=False)
+    builds = []
+    for run in ("a", "b"):  # the same relative models folder: paths are part of the config
+        (tmp_path / run).mkdir()
+        monkeypatch.chdir(tmp_path / run)
+        builds.append(publish("models"))
+    package_a, package_b = (tmp_path / run / "models" / "p" / "1.0.0" for run in "ab")
+    assert builds[0]["manifest_sha256"] == builds[1]["manifest_sha256"]
+    assert {p.name: p.read_bytes() for p in package_a.iterdir()} == {p.name: p.read_bytes() for p in package_b.iterdir()}
+    manifest = json.loads((package_a / "manifest.json").read_text())
+    assert manifest["created_at"] == GIT["commit_time"] and manifest["git"] == GIT
+    monkeypatch.setenv("SOURCE_DATE_EPOCH", "1700000000")
+    (tmp_path / "c").mkdir()
+    monkeypatch.chdir(tmp_path / "c")
+    publish("models")
+    manifest = json.loads((tmp_path / "c" / "models" / "p" / "1.0.0" / "manifest.json").read_text())
+    assert manifest["created_at"] == "2023-11-14T22:13:20+00:00"
