@@ -8,6 +8,7 @@ import shutil
 import numpy as np
 import pytest
 
+from torquelimits.core.tables import INGEST_REJECTED, MANIFEST, conform
 from torquelimits.core.motion import Motion, MotionError
 from torquelimits.ingest.bvh import read_bvh, write_bvh
 from torquelimits.ingest.corpus import CorpusChangedError, build_manifest, ingest_clips
@@ -44,6 +45,9 @@ def test_manifest_lists_good_clips_and_rejects_bad_ones(corpus, tmp_path):
     assert set(reasons) == {"08_bad_truncated", "09_short"}
     assert "08_bad_truncated.bvh: truncated" in reasons["08_bad_truncated"]
     assert "09_short.bvh: clip has 2 frames" in reasons["09_short"]
+    # The writer's tables are those of the schemas (conform raises otherwise).
+    conform(manifest, MANIFEST, "manifest")
+    conform(rejected, INGEST_REJECTED, "rejected")
 
 
 def test_strict_mode_fails_on_first_bad_clip(corpus, tmp_path):

@@ -57,7 +57,7 @@ def test_version_conflict_is_found_before_training(published, monkeypatch):
         raise AssertionError("trained although the version conflicts")
 
     monkeypatch.setattr(mp, "fit_limit_models", no_training)
-    with pytest.raises(mp.PackageVersionConflict, match=r"1.0.0 exists with different content \(fields \['limits_config'\]"):
+    with pytest.raises(mp.PackageVersionConflict, match=r"1.0.0 exists with different content \(fields \['content_config'\]"):
         publish(models, seed=1)
     assert sorted(p.name for p in (models / "p").iterdir()) == ["1.0.0"]
 

@@ -1,6 +1,7 @@
 # Names shared by the rules, the start-up checks of the config, and the corpus listings.
 from pathlib import Path
 
+from torquelimits.core.config import corpus_config
 from torquelimits.ingest.corpus import corpus_config_problems
 from torquelimits.ingest.listing import listing_paths, write_stamps
 
@@ -9,11 +10,12 @@ RESULTS = config["results"]
 WORKFLOW_DIR = str(Path(workflow.basedir).resolve())
 
 
-CONFIG_PROBLEMS = corpus_config_problems(config["corpora"], generated=[config["demo"]["path"]])
+CONFIG_PROBLEMS = corpus_config_problems([corpus_config(c) for c in config["corpora"]],
+                                         generated=[config["demo"]["path"]])
 if CONFIG_PROBLEMS:
     raise ValueError("invalid config:\n  " + "\n  ".join(CONFIG_PROBLEMS))
 
-CORPORA = {c["name"]: c for c in config["corpora"]}
+CORPORA = {c["name"]: corpus_config(c) for c in config["corpora"]}
 # List every corpus that exists now (the generated demo corpus is listed once it exists):
 # stat every clip, hash the changed ones, rewrite a shard's listing only when it changed, so
 # that exactly the shards with changed clips rerun.

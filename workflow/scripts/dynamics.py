@@ -5,19 +5,19 @@ import logging
 import pandas as pd
 
 from torquelimits.body.segments import read_body_table
-from torquelimits.core.atomic import write_parquet
+from torquelimits.core.tables import CLIP_SUMMARY, MANIFEST, REJECTED_CLIPS, conform, write_table
 from torquelimits.dynamics.shard import DynamicsSettings, process_shard
 from torquelimits.ingest.motion_store import MotionStore
 
 logging.basicConfig(filename=snakemake.log[0], level=logging.INFO, format="%(asctime)s %(message)s")
 shard = int(snakemake.wildcards.shard)
 settings = DynamicsSettings.from_config(
-    {"dynamics": snakemake.params.dynamics, "contacts": snakemake.params.contacts,
-     "qp": {**snakemake.params.qp, "threads": snakemake.threads}})
-summaries, rejected = process_shard(pd.read_parquet(snakemake.input.manifest), snakemake.params.corpus,
-                                    read_body_table(snakemake.input.body), settings, snakemake.output.samples,
-                                    MotionStore(snakemake.input.store), strict=snakemake.params.strict,
-                                    log=logging.info)
-write_parquet(summaries, snakemake.output.clips)
-write_parquet(rejected, snakemake.output.rejected)
+    {"dynamics": snakemake.params.dynamics, "contacts": snakemake.params.contacts, "qp": snakemake.params.qp},
+    threads=snakemake.threads)
+manifest = conform(pd.read_parquet(snakemake.input.manifest), MANIFEST, snakemake.input.manifest).to_pandas()
+summaries, rejected = process_shard(manifest, snakemake.params.corpus, read_body_table(snakemake.input.body), settings,
+                                    snakemake.output.samples, MotionStore(snakemake.input.store),
+                                    strict=snakemake.params.strict, log=logging.info)
+write_table(summaries, CLIP_SUMMARY, snakemake.output.clips)
+write_table(rejected, REJECTED_CLIPS, snakemake.output.rejected)
 logging.info("shard %d: %d clips processed, %d rejected", shard, len(summaries), len(rejected))

@@ -8,7 +8,8 @@ listing this store was built from). Every output is written under a temporary na
 import logging
 import shutil
 
-from torquelimits.core.atomic import atomic_path, write_parquet
+from torquelimits.core.atomic import atomic_path
+from torquelimits.core.tables import INGEST_REJECTED, MANIFEST, write_table
 from torquelimits.ingest.corpus import ingest_clips
 from torquelimits.ingest.listing import ClipFile, read_shard_stamp
 
@@ -20,8 +21,8 @@ clips = [ClipFile(clip_id=r["clip_id"], subject=r["subject"], relpath=r["relpath
          for r in read_shard_stamp(snakemake.input.listing)]
 manifest, rejected = ingest_clips(corpus, clips, snakemake.output.store, strict=snakemake.params.strict,
                                   log=logging.warning)
-write_parquet(manifest, snakemake.output.manifest)
-write_parquet(rejected, snakemake.output.rejected)
+write_table(manifest, MANIFEST, snakemake.output.manifest)
+write_table(rejected, INGEST_REJECTED, snakemake.output.rejected)
 with atomic_path(snakemake.output.record) as tmp:  # last: what the outputs were built from
     shutil.copyfile(snakemake.input.listing, tmp)
 logging.info("corpus %s shard %d: %d clips, %d frames, %d rejected", corpus["name"], shard, len(manifest),

@@ -1,18 +1,23 @@
-"""Snakemake script: the corpus manifest and rejected clips from the shards' tables."""
+"""Snakemake script: the corpus manifest and rejected clips from the shards' tables, by clip id."""
 
 import logging
 
 import pandas as pd
 
-from torquelimits.core.atomic import write_parquet
+from torquelimits.core.tables import INGEST_REJECTED, MANIFEST, conform, write_table
 
 logging.basicConfig(filename=snakemake.log[0], level=logging.INFO, format="%(message)s")
-manifest = pd.concat([pd.read_parquet(p) for p in snakemake.input.manifests], ignore_index=True)
-rejected = pd.concat([pd.read_parquet(p) for p in snakemake.input.rejected], ignore_index=True)
-manifest = manifest.sort_values("clip_id", ignore_index=True)
-rejected = rejected.sort_values("clip_id", ignore_index=True)
+
+
+def gather(paths, schema) -> pd.DataFrame:  # noqa: ANN001 - a pyarrow schema
+    tables = [conform(pd.read_parquet(p), schema, p).to_pandas() for p in paths]
+    return pd.concat(tables, ignore_index=True).sort_values("clip_id", ignore_index=True)
+
+
+manifest = gather(snakemake.input.manifests, MANIFEST)
+rejected = gather(snakemake.input.rejected, INGEST_REJECTED)
 for row in rejected.itertuples():
     logging.warning("rejected %s: %s", row.clip_id, row.reason)
-write_parquet(manifest, snakemake.output.manifest)
-write_parquet(rejected, snakemake.output.rejected)
+write_table(manifest, MANIFEST, snakemake.output.manifest)
+write_table(rejected, INGEST_REJECTED, snakemake.output.rejected)
 logging.info("%d clips, %d frames, %d rejected", len(manifest), manifest["frames"].sum(), len(rejected))

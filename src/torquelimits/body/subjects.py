@@ -23,14 +23,13 @@ import pandas as pd
 
 from torquelimits.body.segments import (
     CMU_ANNY_SEGMENT_MAP,
-    DEFAULT_DENSITY,
-    DEFAULT_VOXEL_SIZE,
     BodyMesh,
     BodyModel,
     BodyModelError,
     build_body_model,
 )
 from torquelimits.body.smpl import smpl_body_mesh
+from torquelimits.core.config import config_section, corpus_config
 from torquelimits.core.motion import Motion, MotionError, Skeleton
 from torquelimits.ingest.corpus import read_clip
 from torquelimits.ingest.motion_store import MotionStore
@@ -159,10 +158,10 @@ def _anny_body(skeleton: Skeleton, info: SubjectInfo, body_config: Mapping[str, 
                ) -> tuple[BodyMesh, dict[str, float]]:
     from torquelimits.body.anny import anny_body_mesh, fit_anny_phenotype
 
-    anny_data_dir = body_config.get("anny_data_dir")
+    anny_data_dir = body_config["anny_data_dir"]
     phenotype = fit_anny_phenotype(skeleton, height=info.height, mass=info.mass, gender=info.gender,
                                    density=density, anny_data_dir=anny_data_dir)
-    return anny_body_mesh(phenotype, body_config.get("cache_dir"), anny_data_dir), phenotype
+    return anny_body_mesh(phenotype, body_config["cache_dir"], anny_data_dir), phenotype
 
 
 def _smpl_body(skeleton: Skeleton, betas: np.ndarray, model_path: str, clip: str) -> BodyMesh:
@@ -187,7 +186,8 @@ def build_subject_model(subject: str, clip: Motion | str, corpus: Mapping[str, A
     clip : a clip of the subject: its Motion (the workflow's, from the motion store), or
         the path of its file, read with :func:`torquelimits.ingest.corpus.read_clip`
     corpus : corpus config entry (format, length_unit, up_axis, body_model, ...)
-    body_config : the ``body`` config (density kg/m³, cache_dir, anny_data_dir, voxel_size m)
+    body_config : the ``body`` config section (density kg/m³, cache_dir, anny_data_dir, voxel_size m);
+        missing keys take the schema's defaults
     info : SubjectInfo from the subjects table (BVH corpora only; AMASS bodies come from betas)
     clip_id : str, for messages
 
@@ -196,13 +196,12 @@ def build_subject_model(subject: str, clip: Motion | str, corpus: Mapping[str, A
     BodyModelError
         Naming the subject and the file when the body cannot be built.
     """
-    density = float(body_config.get("density", DEFAULT_DENSITY))
-    voxel_size = float(body_config.get("voxel_size", DEFAULT_VOXEL_SIZE))
-    fmt = corpus.get("format", "bvh")
+    body_config = config_section("body", dict(body_config))
+    corpus = corpus_config(corpus)
+    density, voxel_size, fmt = float(body_config["density"]), float(body_config["voxel_size"]), corpus["format"]
     clip_path = clip.source if isinstance(clip, Motion) else str(clip)
     try:
-        motion = clip if isinstance(clip, Motion) else read_clip(clip, dict(corpus), clip_id=clip_id,
-                                                                 subject=subject)
+        motion = clip if isinstance(clip, Motion) else read_clip(clip, corpus, clip_id=clip_id, subject=subject)
         skeleton = motion.skeleton
         if fmt == "amass":
             if "betas" not in motion.meta:
@@ -240,8 +239,8 @@ def build_subject_models(manifest: pd.DataFrame, corpus: Mapping[str, Any], body
     ----------
     manifest : DataFrame with at least clip_id, path, sha256, subject, shard (the corpus manifest)
     corpus : corpus config entry; its ``subjects`` CSV (or null) gives height_m, mass_kg, gender
-    body_config : the ``body`` config: density (kg/m³, default 985), cache_dir, anny_data_dir,
-        voxel_size (m, default 0.004)
+    body_config : the ``body`` config section (density kg/m³, cache_dir, anny_data_dir, voxel_size
+        m); missing keys take the schema's defaults
     stores : the corpus's motion store per shard; each subject's first clip is read from
         the store of its shard, and its content hash must match the manifest
 
@@ -253,7 +252,8 @@ def build_subject_models(manifest: pd.DataFrame, corpus: Mapping[str, Any], body
     for column in ("sha256", "shard"):
         if column not in manifest.columns:
             raise BodyModelError(f"manifest lacks column {column!r}")
-    table = read_subjects_table(corpus["subjects"]) if corpus.get("subjects") else {}
+    corpus = corpus_config(corpus)
+    table = read_subjects_table(corpus["subjects"]) if corpus["subjects"] else {}
     rows = manifest.set_index("clip_id")
     models, reports = [], []
     for subject, (path, clip_id) in _first_clips(manifest).items():

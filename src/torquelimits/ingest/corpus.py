@@ -4,7 +4,8 @@ A corpus config (one entry of ``corpora`` in ``config.yaml``) has ``name``, ``pa
 ``format`` (``bvh`` or ``amass``), ``length_unit`` (m per file unit, BVH), ``up_axis``,
 ``frame_rate`` (null: from the file), ``drop_first_frame`` (``auto``, true, false),
 ``body_model`` (AMASS: SMPL-family model file), ``subjects`` (optional CSV: subject,
-height_m, mass_kg, gender) and ``shards``.
+height_m, mass_kg, gender) and ``shards``; missing keys take the config schema's defaults
+(:func:`torquelimits.core.config.corpus_config`).
 """
 
 from __future__ import annotations
@@ -15,14 +16,16 @@ from typing import Any
 
 import pandas as pd
 
+from torquelimits.core.config import corpus_config
 from torquelimits.core.motion import Motion, MotionError, check_motion
+from torquelimits.core.tables import INGEST_REJECTED, MANIFEST
 from torquelimits.ingest.amass import read_amass
 from torquelimits.ingest.bvh import read_bvh
 from torquelimits.ingest.listing import ClipFile, file_sha256, list_corpus
 from torquelimits.ingest.motion_store import MotionStoreWriter
 
-MANIFEST_COLUMNS = ["clip_id", "path", "sha256", "frames", "frame_rate", "duration", "subject", "shard"]
-REJECTED_COLUMNS = ["clip_id", "subject", "path", "sha256", "duplicate_of", "reason"]
+MANIFEST_COLUMNS = MANIFEST.names  # torquelimits.core.tables.MANIFEST
+REJECTED_COLUMNS = INGEST_REJECTED.names  # torquelimits.core.tables.INGEST_REJECTED
 
 
 class CorpusChangedError(RuntimeError):
@@ -64,15 +67,16 @@ def read_clip(path: str | Path, corpus: dict[str, Any], clip_id: str | None = No
     MotionError
         Naming the file and the problem.
     """
-    fmt = corpus.get("format", "bvh")
+    corpus = corpus_config(corpus)
+    fmt = corpus["format"]
     if fmt == "bvh":
-        motion = read_bvh(path, length_unit=corpus.get("length_unit", 1.0), up_axis=corpus.get("up_axis", "y"),
-                          drop_first_frame=corpus.get("drop_first_frame", "auto"),
-                          frame_rate=corpus.get("frame_rate"), clip_id=clip_id, subject=subject)
+        motion = read_bvh(path, length_unit=corpus["length_unit"], up_axis=corpus["up_axis"],
+                          drop_first_frame=corpus["drop_first_frame"],
+                          frame_rate=corpus["frame_rate"], clip_id=clip_id, subject=subject)
     elif fmt == "amass":
-        if not corpus.get("body_model"):
+        if not corpus["body_model"]:
             raise MotionError(f"{path}: corpus {corpus.get('name')!r} has format amass but no body_model file")
-        motion = read_amass(path, corpus["body_model"], frame_rate=corpus.get("frame_rate"),
+        motion = read_amass(path, corpus["body_model"], frame_rate=corpus["frame_rate"],
                             clip_id=clip_id, subject=subject)
     else:
         raise MotionError(f"{path}: unknown corpus format {fmt!r}")
@@ -94,7 +98,7 @@ def read_checked_clip(path: Path, corpus: Mapping[str, Any], clip_id: str, subje
     before = path.stat()
     if file_sha256(path) != sha256:
         raise CorpusChangedError(f"{path}: changed since the corpus was listed; run the workflow again")
-    motion = read_clip(path, dict(corpus), clip_id=clip_id, subject=subject)
+    motion = read_clip(path, corpus, clip_id=clip_id, subject=subject)
     after = path.stat()
     if (after.st_size, after.st_mtime_ns) != (before.st_size, before.st_mtime_ns):
         raise CorpusChangedError(f"{path}: changed while it was read; run the workflow again")

@@ -7,12 +7,13 @@ joint, side and limit, ``grids.parquet``, ``samples_summary.parquet``,
 Publishing is atomic: the package is written into a temporary sibling directory and
 renamed into place.  A version is never overwritten.  If it already exists, its
 *content identity* is compared with the new one: every field of the manifest except
-``created_at``, ``git`` and ``versions`` (the file hashes, the full config, the
-input-corpus hashes and row counts).  Equal identity is a no-op; a difference raises
-:class:`PackageVersionConflict`.  The git commit and library versions are provenance
-of the first publication, not content: a rerun after an unrelated commit that
-reproduces every byte must not fail, and a library change that alters any byte is
-caught by the file hashes.
+:data:`IDENTITY_EXCLUDED` (the file hashes, the content config, the input-corpus hashes and
+row counts).  Equal identity is a no-op; a difference raises :class:`PackageVersionConflict`.
+The full ``config`` and ``limits_config`` are recorded but are not identity: they hold output
+paths (``results``, ``body.cache_dir``, ``limits.models_dir``), and moving outputs does not
+change a package; ``content_config``
+(:func:`~torquelimits.package.provenance.content_config`) is the identity's config. The git
+commit and library versions are provenance of the first publication, not content.
 """
 
 from __future__ import annotations
@@ -32,10 +33,13 @@ from torquelimits.limits import coordinates as jc
 from torquelimits.limits import grids as lg
 from torquelimits.limits.fit import FittedLimit, fit_limit_models, resolve_limits_config
 from torquelimits.package.card import model_card, write_plots
-from torquelimits.package.provenance import corpus_content_hash, file_sha256, git_state, library_versions, to_jsonable
+from torquelimits.core.config import complete_config
+from torquelimits.package.provenance import (content_config, corpus_content_hash, file_sha256, git_state,
+                                             library_versions, to_jsonable)
 
 PACKAGE_FORMAT = 1
-IDENTITY_EXCLUDED = ("created_at", "git", "versions")
+#: Manifest fields that are provenance, not content (see the module docstring).
+IDENTITY_EXCLUDED = ("created_at", "git", "versions", "config", "limits_config")
 
 
 class PackageError(ValueError):
@@ -102,6 +106,7 @@ def write_package(directory: Path, fitted: Sequence[FittedLimit], coords: pd.Dat
         "sign_convention": jc.SIGN_CONVENTION,
         "hinge_axes": hinge_axes.to_dict(orient="records"),
         "limits_config": limits, "config": full_config,
+        "content_config": package_content_config(full_config, limits),
         "inputs": dict(inputs), "row_counts": dict(row_counts),
         "files": {f: file_sha256(directory / f) for f in files},
         "versions": library_versions(),
@@ -125,6 +130,11 @@ def source_date(git: Mapping[str, Any] | None = None) -> str | None:
         except ValueError:
             raise PackageError(f"SOURCE_DATE_EPOCH={epoch!r} is not an integer number of seconds") from None
     return (git or {}).get("commit_time")
+
+
+def package_content_config(full_config: Mapping[str, Any], limits: Mapping[str, Any]) -> dict[str, Any]:
+    """The manifest's ``content_config``: the config that determines the package's content."""
+    return content_config(full_config, {k: v for k, v in limits.items() if k != "models_dir"})
 
 
 def package_identity(manifest: Mapping[str, Any]) -> dict[str, Any]:
@@ -225,8 +235,8 @@ def build_and_publish(samples: pd.DataFrame, corpus_manifests: Sequence[pd.DataF
     limits_config : mapping or None
         ``limits`` config section (merged over the defaults).
     full_config : mapping
-        Whole pipeline config, stored in the manifest; its ``model.name`` and
-        ``model.version`` name the package unless the limits config does.
+        Whole pipeline config (completed from the schema and stored in the manifest); its
+        ``model.name`` and ``model.version`` name the package unless the limits config does.
     models_root : Path, optional
         Overrides ``limits.models_dir`` (default ``<config results>/models``).
     input_files : iterable of Path
@@ -241,24 +251,21 @@ def build_and_publish(samples: pd.DataFrame, corpus_manifests: Sequence[pd.DataF
         ``corpus_sha256``.
     """
     limits = resolve_limits_config(limits_config)
-    model = full_config.get("model", {}) or {}
-    name = limits["package_name"] or model.get("name")
-    version = limits["package_version"] or model.get("version")
-    if name is None or version is None:
-        raise PackageError("package name/version missing: set limits.package_name and "
-                           "limits.package_version, or model.name and model.version")
-    name, version = str(name), str(version)
+    full_config = complete_config(full_config)
+    name = str(limits["package_name"] or full_config["model"]["name"])
+    version = str(limits["package_version"] or full_config["model"]["version"])
     if not name or "/" in name or not version or "/" in version or version.startswith("."):
         raise PackageError(f"bad package name/version {name!r}/{version!r}")
     limits["package_name"], limits["package_version"] = name, version
     inputs = {"corpus_sha256": corpus_content_hash(corpus_manifests),
               "samples_files": sorted(file_sha256(Path(p)) for p in input_files)}
     if models_root is None:
-        models_root = limits["models_dir"] or Path(full_config.get("results", "results")) / "models"
+        models_root = limits["models_dir"] or Path(full_config["results"]) / "models"
     destination = Path(models_root) / name / version
     # Everything that can fail without the networks is checked before training them.
-    staging = prepare_publish(destination, {"format": PACKAGE_FORMAT, "name": name, "version": version,
-                                            "limits_config": limits, "config": full_config, "inputs": inputs})
+    staging = prepare_publish(destination, {
+        "format": PACKAGE_FORMAT, "name": name, "version": version, "inputs": inputs,
+        "content_config": package_content_config(full_config, limits)})
     try:
         coords, axes, counts = jc.joint_coordinate_table(
             samples, limits["joints"], limits["qp_status_used"], limits["pool_mirrored_sides"])
