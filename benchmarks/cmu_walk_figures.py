@@ -21,7 +21,8 @@ SHARED = REPO.parent / "shared"
 sys.path.insert(0, str(REPO / "tests"))
 from test_published_strength import anderson_active_torque
 from torquelimits.ingest.bvh import read_bvh
-from torquelimits.dynamics.shard import DynamicsSettings, clip_dynamics, samples_table
+from torquelimits.dynamics.samples import samples_table
+from torquelimits.dynamics.shard import DynamicsSettings, clip_dynamics
 from torquelimits.limits.coordinates import hinge_coordinates, orient_flexion_axis, principal_rotation_axis
 from torquelimits.body.subjects import SubjectInfo, build_subject_model
 p = str(SHARED / 'mocap/cmu/02_01.bvh')

@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from torquelimits.dynamics.shard import samples_table
+from torquelimits.dynamics.samples import samples_table
 from torquelimits.limits.coordinates import hinge_coordinates, orient_flexion_axis, principal_rotation_axis
 
 G = 9.81

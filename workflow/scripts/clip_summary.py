@@ -4,7 +4,8 @@ import logging
 
 import pandas as pd
 
-from torquelimits.core.tables import ALL_REJECTED, CLIP_SUMMARY, REJECTED_CLIPS, conform, write_table
+from torquelimits.core.tables import (ALL_REJECTED, CLIP_SUMMARY, INGEST_REJECTED, REJECTED_CLIPS, conform,
+                                      write_table)
 
 logging.basicConfig(filename=snakemake.log[0], level=logging.INFO, format="%(asctime)s %(message)s")
 
@@ -15,9 +16,10 @@ def read(path: str, schema) -> pd.DataFrame:  # noqa: ANN001 - a pyarrow schema
 
 
 summary = pd.concat([read(p, CLIP_SUMMARY) for p in snakemake.input.clips], ignore_index=True)
-rejected = pd.concat([read(p, REJECTED_CLIPS).assign(stage=stage) for stage, paths in
-                      (("manifest", [snakemake.input.manifest_rejected]), ("dynamics", snakemake.input.rejected))
-                      for p in paths], ignore_index=True)
+rejected = pd.concat([read(snakemake.input.manifest_rejected, INGEST_REJECTED)[REJECTED_CLIPS.names]
+                      .assign(stage="manifest")]
+                     + [read(p, REJECTED_CLIPS).assign(stage="dynamics") for p in snakemake.input.rejected],
+                     ignore_index=True)
 write_table(summary.sort_values("clip"), CLIP_SUMMARY, snakemake.output.summary)
 write_table(rejected, ALL_REJECTED, snakemake.output.rejected)
 if len(summary):

@@ -27,15 +27,17 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from torquelimits.body.segments import BodyModel
+from torquelimits.core.atomic import atomic_path
 from torquelimits.core.config import config_section
 from torquelimits.core.motion import Motion, MotionError, forward_kinematics
-from torquelimits.core.rotations import quaternion_log
-from torquelimits.core.tables import CLIP_SUMMARY, REJECTED_CLIPS, SAMPLES, SAMPLES_STRING_COLUMNS, conform
+from torquelimits.core.tables import CLIP_SUMMARY, REJECTED_CLIPS, SAMPLES, SAMPLES_STRING_COLUMNS
 from torquelimits.dynamics.contacts import GroundPlane, detect_contacts, estimate_ground
 from torquelimits.dynamics.kinematics import Kinematics, KinematicsError, joint_kinematics
-from torquelimits.dynamics.qp import (QP_STATUSES, STATUS_FAILED, STATUS_INFEASIBLE, STATUS_NO_CONTACT,
+from torquelimits.dynamics.qp import (STATUS_FAILED, STATUS_INFEASIBLE, STATUS_NO_CONTACT,
                                        solve_contact_forces)
+from torquelimits.ingest.motion_store import MotionStore
 from torquelimits.dynamics.rnea import external_generalized_forces, rnea
+from torquelimits.dynamics.samples import ClipDynamics, clip_summary, samples_table
 
 #: Frames of one subject that RNEA and the QP take at once: large enough that per-call
 #: overheads vanish, small enough to bound memory (docs/decisions.md, "Dynamics: shard driver").
@@ -80,34 +82,6 @@ class DynamicsSettings:
         sections = {name: config_section(name, config[name] if name in config else None)
                     for name in ("dynamics", "contacts", "qp")}
         return cls(**sections["dynamics"], **sections["contacts"], **sections["qp"], threads=threads)
-
-
-@dataclass(frozen=True)
-class ClipDynamics:
-    """Everything the stage computes for one clip (T frames, J joints, C contact points).
-
-    Attributes
-    ----------
-    kinematics : Kinematics (filtered)
-    contact_points : (T, C, 3) m, world positions of the candidate points
-    contact_segments : (C,) int, segment index of each candidate point
-    active : (T, C) bool, contact flags
-    ground : GroundPlane, the clip's ground (m)
-    forces : (T, C, 3) N, ground reaction force at each point (world axes)
-    status : (T,) str, QP status per frame
-    root_residual : (T, 6) N and N·m, root wrench left unexplained (force, moment)
-    joint_torques : (T, J, 3) N·m, torque the parent exerts on segment j, segment frame j
-    """
-
-    kinematics: Kinematics
-    contact_points: np.ndarray
-    contact_segments: np.ndarray
-    active: np.ndarray
-    ground: GroundPlane
-    forces: np.ndarray
-    status: np.ndarray
-    root_residual: np.ndarray
-    joint_torques: np.ndarray
 
 
 @contextmanager
@@ -259,75 +233,8 @@ def clip_dynamics(motion: Motion, body: BodyModel, settings: DynamicsSettings,
     return solve_dynamics([clip_contacts(motion, body, settings, timings)], body, settings, timings)[0]
 
 
-def samples_table(motion: Motion, result: ClipDynamics, corpus: str) -> pa.Table:
-    """The per-(frame, joint) samples of one clip (:data:`torquelimits.core.tables.SAMPLES`).
-
-    Frames whose QP failed are left out (their torques are not numbers); the clip summary
-    counts them.
-    """
-    kin = result.kinematics
-    n_joints = motion.skeleton.n_joints
-    keep = np.flatnonzero(result.status != STATUS_FAILED)
-    joints = np.arange(1, n_joints)
-    n_rows = len(keep) * len(joints)
-    frame = np.repeat(keep, len(joints))
-    rotvec = quaternion_log(kin.rotations[keep][:, joints].reshape(-1, 4))
-    omega = kin.angular_velocity[keep][:, joints].reshape(-1, 3)
-    tau = result.joint_torques[keep][:, joints].reshape(-1, 3)
-    grf = np.nansum(np.where(result.active[..., None], result.forces, 0.0), axis=1)  # (T, 3)
-    residual = result.root_residual
-    status_values, status_index = np.unique(result.status[keep].astype(str), return_inverse=True)
-
-    def strings(dictionary, indices) -> pa.Array:
-        return pa.DictionaryArray.from_arrays(pa.array(indices, pa.int32()), pa.array(dictionary)).cast(pa.string())
-
-    def per_frame(values: np.ndarray) -> np.ndarray:
-        return np.repeat(values[keep], len(joints))
-
-    columns = {
-        "corpus": strings([corpus], np.zeros(n_rows, np.int32)),
-        "clip": strings([motion.clip_id], np.zeros(n_rows, np.int32)),
-        "subject": strings([motion.subject], np.zeros(n_rows, np.int32)),
-        "frame": frame.astype(np.int32), "time": frame / motion.frame_rate,
-        "joint": strings(list(motion.skeleton.names), np.tile(joints, len(keep)).astype(np.int32)),
-        **{f"{name}_{axis}": values[:, a] for name, values in (("rot", rotvec), ("omega", omega), ("tau", tau))
-           for a, axis in enumerate("xyz")},
-        "n_contacts": per_frame(result.active.sum(axis=1).astype(np.int16)),
-        "grf_x": per_frame(grf[:, 0]), "grf_y": per_frame(grf[:, 1]), "grf_z": per_frame(grf[:, 2]),
-        "residual_force": per_frame(np.linalg.norm(residual[:, :3], axis=1)),
-        "residual_moment": per_frame(np.linalg.norm(residual[:, 3:], axis=1)),
-        "qp_status": strings(list(status_values), np.repeat(status_index.astype(np.int32), len(joints))),
-    }
-    return conform(pa.table(columns), SAMPLES, f"samples of {motion.clip_id}")
-
-
-def clip_summary(motion: Motion, body: BodyModel, result: ClipDynamics, corpus: str,
-                 gravity: float) -> dict[str, Any]:
-    """One row of the per-clip summary (:data:`torquelimits.core.tables.CLIP_SUMMARY`).
-
-    ``gravity`` (m/s²) is the one the dynamics used (``DynamicsSettings.gravity``).
-    """
-    weight = body.total_mass * gravity
-    residual = np.linalg.norm(result.root_residual[:, :3], axis=1)
-    finite = residual[np.isfinite(residual)]
-    status = result.status
-    grf_z = np.nansum(np.where(result.active, result.forces[..., 2], 0.0), axis=1)
-    return {
-        "corpus": corpus, "clip": motion.clip_id, "subject": motion.subject, "frames": motion.n_frames,
-        "body_mass_kg": body.total_mass,
-        "residual_force_median_pct_bw": float(np.median(finite) / weight * 100) if len(finite) else np.nan,
-        "residual_force_p95_pct_bw": float(np.percentile(finite, 95) / weight * 100) if len(finite) else np.nan,
-        "contact_fraction": float(np.mean(result.active.any(axis=1))),
-        "mean_grf_z_pct_bw": float(np.mean(grf_z) / weight * 100),
-        "ground_height_m": result.ground.height,
-        "ground_tilt_deg": float(np.degrees(np.arctan(np.hypot(*result.ground.slope)))),
-        **{f"frames_{s}": int(np.sum(status == s)) for s in QP_STATUSES},
-    }
-
-
-
 def process_shard(manifest: pd.DataFrame, corpus: dict[str, Any], bodies: dict[str, BodyModel],
-                  settings: DynamicsSettings, samples_path: str, strict: bool = False,
+                  settings: DynamicsSettings, samples_path: str, store: MotionStore, strict: bool = False,
                   log=None, timings: dict[str, float] | None = None) -> tuple[pd.DataFrame, pd.DataFrame]:
     """Run the stage on every clip of a shard, streaming samples into one Parquet file.
 
@@ -339,11 +246,14 @@ def process_shard(manifest: pd.DataFrame, corpus: dict[str, Any], bodies: dict[s
 
     Parameters
     ----------
-    manifest : the shard's rows of the corpus manifest (clip_id, path, subject, ...)
-    corpus : the corpus config entry (format, length unit, ...)
+    manifest : the shard's rows of the corpus manifest (clip_id, path, sha256, subject, ...)
+    corpus : the corpus config entry (its ``name`` goes into the samples)
     bodies : body model per subject
     settings : DynamicsSettings
-    samples_path : output Parquet file (written even when every clip is rejected)
+    samples_path : output Parquet file (written even when every clip is rejected); written
+        under a temporary name and renamed when complete
+    store : the shard's motion store (:class:`~torquelimits.ingest.motion_store.MotionStore`);
+        each clip's content hash must match its manifest row
     strict : raise on the first bad clip instead of listing it
     log : callable taking a message, optional
     timings : dict, optional; wall time per step (s) is added to it
@@ -353,8 +263,6 @@ def process_shard(manifest: pd.DataFrame, corpus: dict[str, Any], bodies: dict[s
     summaries : one row per processed clip (:func:`clip_summary`)
     rejected : clip_id, path, reason
     """
-    from torquelimits.ingest.corpus import read_clip
-
     summaries, rejected = [], []
     writer = None
     pending: list[ClipContacts] = []
@@ -379,7 +287,7 @@ def process_shard(manifest: pd.DataFrame, corpus: dict[str, Any], bodies: dict[s
             with _timed(timings, "write"):
                 if writer is None:
                     # Dictionary pages for the repeated strings only (docs/decisions.md).
-                    writer = pq.ParquetWriter(samples_path, SAMPLES, use_dictionary=list(SAMPLES_STRING_COLUMNS))
+                    writer = pq.ParquetWriter(tmp, SAMPLES, use_dictionary=list(SAMPLES_STRING_COLUMNS))
                 writer.write_table(table)
             summaries.append(clip_summary(motion, body, result, corpus["name"], settings.gravity))
             if log:
@@ -388,25 +296,31 @@ def process_shard(manifest: pd.DataFrame, corpus: dict[str, Any], bodies: dict[s
                     f"{s['residual_force_median_pct_bw']:.1f} % BW, contact in {100 * s['contact_fraction']:.0f} %")
         pending.clear()
 
-    try:
+    def process_rows() -> None:
         for row in manifest.sort_values(["subject", "clip_id"]).itertuples():
             if pending and (row.subject != pending[0].motion.subject
                             or sum(c.kinematics.n_frames for c in pending) >= BATCH_FRAMES):
                 flush()
             try:
                 with _timed(timings, "read"):
-                    motion = read_clip(row.path, corpus, clip_id=row.clip_id, subject=row.subject)
+                    motion = store.read(row.clip_id, sha256=row.sha256)
                 if row.subject not in bodies:
                     raise MotionError(f"{row.path}: no body model for subject {row.subject!r}")
                 pending.append(clip_contacts(motion, bodies[row.subject], settings, timings))
             except (MotionError, OSError) as exc:  # a bad or unreadable clip; anything else is a bug
                 reject(row.clip_id, row.path, exc)
         flush()
-    finally:
-        if writer is not None:
-            writer.close()
-    if writer is None:
-        pq.write_table(SAMPLES.empty_table(), samples_path)
+
+    # Samples go to a temporary file renamed when the shard is complete: a killed job leaves
+    # no truncated Parquet file under the final name.
+    with atomic_path(samples_path) as tmp:
+        try:
+            process_rows()
+        finally:
+            if writer is not None:
+                writer.close()
+        if writer is None:
+            pq.write_table(SAMPLES.empty_table(), tmp)
     return (pd.DataFrame(summaries, columns=CLIP_SUMMARY.names),
             pd.DataFrame(rejected, columns=REJECTED_CLIPS.names))
 
