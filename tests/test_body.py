@@ -4,9 +4,11 @@ import numpy as np
 import pytest
 import trimesh
 
-from torquelimits.body.segments import (
-    CMU_ANNY_SEGMENT_MAP, BodyMesh, BodyModelError, build_body_model, read_body_table,
-    segment_faces, write_body_table)
+import pyarrow.parquet as pq
+
+from torquelimits.core.tables import BODY_SEGMENTS
+from torquelimits.body.files import read_body_table, write_body_table
+from torquelimits.body.segments import CMU_ANNY_SEGMENT_MAP, BodyMesh, BodyModelError, build_body_model, segment_faces
 from torquelimits.core.motion import Skeleton
 from synthetic import grid_box
 
@@ -94,6 +96,7 @@ def test_parquet_round_trip(tmp_path):
                                 contact_segments={"Bottom": "toe"})
     path = tmp_path / "bodies.parquet"
     write_body_table([model], path)
+    assert pq.read_schema(path).remove_metadata().equals(BODY_SEGMENTS)
     back = read_body_table(path)["s1"]
     assert back.names == model.names
     np.testing.assert_array_equal(back.parents, model.parents)
@@ -172,6 +175,7 @@ def test_contact_points_mirror_and_sit_on_the_sole(anny_adult):
     assert 0.05 < -sole.mean() < 0.12
 
 
+@pytest.mark.slow
 def test_leg_length_fit_matches_drillis_contini(cmu_skeleton):
     pytest.importorskip("anny")
     from torquelimits.body.anny import (LEG_LENGTH_PER_STATURE, anny_body_mesh, fit_anny_phenotype,

@@ -17,9 +17,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+import pyarrow.parquet as pq
+
+from torquelimits.core.tables import CLIP_SUMMARY, REJECTED_CLIPS, SAMPLES, conform
 from torquelimits.body.segments import BodyModel
-from torquelimits.dynamics.shard import (DynamicsSettings, clip_contacts, clip_dynamics, process_shard,
-                                           samples_table, solve_dynamics)
+from torquelimits.dynamics.samples import samples_table
+from torquelimits.dynamics.shard import DynamicsSettings, clip_contacts, clip_dynamics, process_shard, solve_dynamics
 from torquelimits.core.motion import Motion, MotionError, Skeleton, forward_kinematics
 
 G = 9.81
@@ -54,7 +57,7 @@ def still_motion(skeleton: Skeleton, n_frames: int = 120) -> Motion:
 def test_standing_still_ground_force_is_weight_and_torques_are_static_gravity_torques():
     skeleton, body = standing_body()
     motion = still_motion(skeleton)
-    result = clip_dynamics(motion, body, DynamicsSettings())
+    result = clip_dynamics(motion, body, DynamicsSettings.from_config({}, threads=2))
     assert np.all(result.status == "ok")
     assert result.active.all(), "all eight sole points are on the ground and still"
     weight = body.total_mass * G
@@ -84,7 +87,7 @@ def test_clips_solved_together_equal_clips_solved_alone():
     t = np.arange(150) / 120.0
     bob = Motion(skeleton, still_motion(skeleton, 150).root_position + np.c_[0 * t, 0 * t, 0.02 * np.sin(4 * t)],
                  still_motion(skeleton, 150).rotations, 120.0, "bob", "s", "bob.bvh")
-    settings = DynamicsSettings()
+    settings = DynamicsSettings.from_config({}, threads=2)
     together = solve_dynamics([clip_contacts(m, body, settings) for m in (still, bob)], body, settings)
     for motion, joint in zip((still, bob), together):
         alone = clip_dynamics(motion, body, settings)
@@ -107,13 +110,15 @@ def test_skeleton_without_feet_is_a_clear_error():
     footless = Skeleton(names, skeleton.parents, skeleton.offsets, skeleton.end_offsets)
     body = BodyModel(names, body.parents, body.mass, body.com, body.inertia, {}, body.total_mass, 1.6, "s")
     with pytest.raises(MotionError, match="still.bvh: skeleton has no foot segment"):
-        clip_dynamics(still_motion(footless), body, DynamicsSettings())
+        clip_dynamics(still_motion(footless), body, DynamicsSettings.from_config({}, threads=2))
 
 
 def test_too_short_clip_and_nan_frames_are_rejected_not_nan_torques(tmp_path):
     import pandas as pd
 
     from torquelimits.ingest.bvh import write_bvh
+    from torquelimits.ingest.corpus import build_manifest
+    from torquelimits.ingest.motion_store import MotionStore, MotionStoreError
 
     skeleton, body = standing_body()
     # BVH files of the standing body: a good one, a short one, one with NaN in a frame.
@@ -125,20 +130,29 @@ def test_too_short_clip_and_nan_frames_are_rejected_not_nan_torques(tmp_path):
     text[-10] = " ".join(["nan"] + text[-10].split()[1:])
     (tmp_path / "s_nan.bvh").write_text("\n".join(text))
     corpus = {"name": "t", "path": str(tmp_path), "format": "bvh", "length_unit": 1.0, "up_axis": "z",
-              "drop_first_frame": False}
-    manifest = pd.DataFrame({"clip_id": ["s_good", "s_short", "s_nan"],
-                             "path": [str(tmp_path / f"{c}.bvh") for c in ("s_good", "s_short", "s_nan")],
-                             "subject": ["s", "s", "s"]})
+              "drop_first_frame": False, "shards": 1}
+    # The ingest rejects the NaN clip; the dynamics stage the one too short for its filter.
+    manifest, ingest_rejected = build_manifest(corpus, tmp_path / "motions")
+    assert list(ingest_rejected["clip_id"]) == ["s_nan"] and "s_nan.bvh" in ingest_rejected["reason"][0]
+    assert "NaN" in ingest_rejected["reason"][0]
+    store = MotionStore(tmp_path / "motions" / "shard0.arrow")
     out = tmp_path / "samples.parquet"
-    summaries, rejected = process_shard(manifest, corpus, {"s": body}, DynamicsSettings(), str(out))
+    settings = DynamicsSettings.from_config({}, threads=2)
+    summaries, rejected = process_shard(manifest, corpus, {"s": body}, settings, str(out), store)
     assert list(summaries["clip"]) == ["s_good"]
     reasons = dict(zip(rejected["clip_id"], rejected["reason"]))
-    assert "s_short.bvh" in reasons["s_short"] and "frames" in reasons["s_short"]
-    assert "s_nan.bvh" in reasons["s_nan"] and "NaN" in reasons["s_nan"]
+    assert set(reasons) == {"s_short"} and "s_short.bvh" in reasons["s_short"] and "frames" in reasons["s_short"]
+    assert pq.read_schema(out).remove_metadata().equals(SAMPLES)
+    conform(summaries, CLIP_SUMMARY, "summaries")
+    conform(rejected, REJECTED_CLIPS, "rejected")
     samples = pd.read_parquet(out)
     assert len(samples) == 120 * 7 and np.isfinite(samples[["tau_x", "tau_y", "tau_z"]].to_numpy()).all()
     with pytest.raises(MotionError):
-        process_shard(manifest, corpus, {"s": body}, DynamicsSettings(), str(out), strict=True)
+        process_shard(manifest, corpus, {"s": body}, settings, str(out), store, strict=True)
+    # A store whose content differs from the manifest (stale or altered) stops the shard.
+    altered = manifest.assign(sha256="0" * 64)
+    with pytest.raises(MotionStoreError, match="stale or was altered"):
+        process_shard(altered, corpus, {"s": body}, settings, str(out), store)
 
 
 def test_cmu_walk_mean_vertical_ground_force_is_body_weight(cmu_walk_dynamics):

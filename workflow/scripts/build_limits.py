@@ -3,10 +3,10 @@
 Inputs: ``snakemake.input.parts`` (one folder per model joint, written by
 ``limits_joint.py``, in joint-config order), ``snakemake.input.samples`` (hashed into the
 manifest) and ``snakemake.input.manifests`` (corpus manifests with clip_id, path, sha256).
-Params: ``limits`` (the ``limits`` config section) and ``config`` (the full config). Output:
-``snakemake.output.receipt``, a small JSON file. The package directory itself is not a
-Snakemake output, because Snakemake deletes outputs before a rerun and a published version
-must never vanish; it is published atomically by
+Params: ``limits`` (the ``limits`` config section), ``config`` (the full config) and optionally
+``workflow_dir``. Output: ``snakemake.output.receipt``, a small JSON file. The package directory
+itself is not a Snakemake output, because Snakemake deletes outputs before a rerun and a
+published version must never vanish; it is published atomically by
 :func:`torquelimits.package.publish.publish_parts`.
 No ``from __future__`` import: Snakemake prepends a preamble to this file.
 """
@@ -17,19 +17,20 @@ from pathlib import Path
 
 import pandas as pd
 
+from torquelimits.core.atomic import write_json
+from torquelimits.package.provenance import git_state
 from torquelimits.package.publish import publish_parts
 
 
 def main(snakemake) -> None:  # noqa: ANN001 - the object Snakemake injects
     logging.basicConfig(filename=snakemake.log[0], level=logging.INFO, format="%(asctime)s %(message)s")
-    manifests = [pd.read_parquet(p, columns=["clip_id", "sha256"]) for p in snakemake.input.manifests]
+    manifests = [pd.read_parquet(p) for p in snakemake.input.manifests]
+    # The checkout that ran the workflow, not the one torquelimits was imported from.
+    workflow_dir = getattr(snakemake.params, "workflow_dir", None)
     receipt = publish_parts([Path(p) for p in snakemake.input.parts], manifests, dict(snakemake.params.limits),
-                            dict(snakemake.params.config), input_files=[Path(p) for p in snakemake.input.samples])
-    out = Path(snakemake.output.receipt)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(f".{out.name}.tmp")
-    tmp.write_text(json.dumps(receipt, indent=2, sort_keys=True) + "\n", encoding="utf-8")
-    tmp.replace(out)
+                            dict(snakemake.params.config), input_files=[Path(p) for p in snakemake.input.samples],
+                            git=git_state(Path(workflow_dir)) if workflow_dir else None)
+    write_json(snakemake.output.receipt, receipt)
     logging.info("package from %d parts: %s", len(snakemake.input.parts), json.dumps(receipt, sort_keys=True))
 
 

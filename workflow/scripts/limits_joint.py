@@ -14,17 +14,16 @@ import logging
 import torch
 
 from torquelimits.limits.coordinates import parse_joint_config
-from torquelimits.limits.fit import fit_limit_models, resolve_limits_config
+from torquelimits.limits.fit import fit_limit_models
 from torquelimits.limits.stream import stream_joint_coordinates
 from torquelimits.package.parts import write_part
-from torquelimits.package.publish import package_name_version
+from torquelimits.package.publish import package_settings
 
 
 def main(snakemake) -> None:  # noqa: ANN001 - the object Snakemake injects
     logging.basicConfig(filename=snakemake.log[0], level=logging.INFO, format="%(asctime)s %(message)s")
     torch.set_num_threads(1)  # one thread per job: joints run as parallel jobs, one core each
-    limits = resolve_limits_config(snakemake.params.limits)
-    name, version = package_name_version(limits, snakemake.params.config)
+    limits, _, name, version = package_settings(snakemake.params.limits, snakemake.params.config)
     joint = snakemake.wildcards.joint
     spec = next(s for s in parse_joint_config(limits["joints"]) if s.name == joint)
     coords, axes, counts, runs = stream_joint_coordinates(spec, snakemake.params.files, limits["qp_status_used"],

@@ -1,15 +1,23 @@
-"""Snakemake script: list a corpus into a sharded manifest and a rejected-clips table."""
+"""Snakemake script: the corpus manifest and rejected clips from the shards' tables, by clip id."""
 
 import logging
 
-from torquelimits.ingest.corpus import build_manifest
+import pandas as pd
 
-logging.basicConfig(filename=snakemake.log[0], level=logging.INFO, format="%(asctime)s %(message)s")
-corpus = snakemake.params.corpus
-manifest, rejected = build_manifest(corpus, corpus["shards"], strict=snakemake.params.strict)
+from torquelimits.core.tables import INGEST_REJECTED, MANIFEST, conform, write_table
+
+logging.basicConfig(filename=snakemake.log[0], level=logging.INFO, format="%(message)s")
+
+
+def gather(paths, schema) -> pd.DataFrame:  # noqa: ANN001 - a pyarrow schema
+    tables = [conform(pd.read_parquet(p), schema, p).to_pandas() for p in paths]
+    return pd.concat(tables, ignore_index=True).sort_values("clip_id", ignore_index=True)
+
+
+manifest = gather(snakemake.input.manifests, MANIFEST)
+rejected = gather(snakemake.input.rejected, INGEST_REJECTED)
 for row in rejected.itertuples():
     logging.warning("rejected %s: %s", row.clip_id, row.reason)
-logging.info("corpus %s: %d clips, %d frames, %d rejected", corpus["name"], len(manifest),
-             manifest["frames"].sum(), len(rejected))
-manifest.to_parquet(snakemake.output.manifest, index=False)
-rejected.to_parquet(snakemake.output.rejected, index=False)
+write_table(manifest, MANIFEST, snakemake.output.manifest)
+write_table(rejected, INGEST_REJECTED, snakemake.output.rejected)
+logging.info("%d clips, %d frames, %d rejected", len(manifest), manifest["frames"].sum(), len(rejected))

@@ -7,9 +7,8 @@ body of the corpus's model file (``corpus["body_model"]``) shaped by the clip's 
 same file and betas from which :func:`torquelimits.ingest.amass.read_amass` built the skeleton, so the
 mesh and skeleton joints coincide.
 
-Decision: each subject's body is fitted to the skeleton of its first clip (by ``clip_id``);
-CMU and AMASS give one skeleton (one set of betas) per subject, so the choice is immaterial
-there, and reading every clip again here would repeat the manifest stage's work.
+Each subject's body is fitted to the skeleton of its first clip (by ``clip_id``) in the
+manifest, read from the corpus's motion store (:mod:`torquelimits.ingest.motion_store`).
 """
 
 from __future__ import annotations
@@ -24,16 +23,16 @@ import pandas as pd
 
 from torquelimits.body.segments import (
     CMU_ANNY_SEGMENT_MAP,
-    DEFAULT_DENSITY,
-    DEFAULT_VOXEL_SIZE,
     BodyMesh,
     BodyModel,
     BodyModelError,
     build_body_model,
 )
 from torquelimits.body.smpl import smpl_body_mesh
-from torquelimits.core.motion import MotionError, Skeleton
+from torquelimits.core.config import config_section, corpus_config
+from torquelimits.core.motion import Motion, MotionError, Skeleton
 from torquelimits.ingest.corpus import read_clip
+from torquelimits.ingest.motion_store import MotionStore
 from torquelimits.ingest.smpl_model import SMPLModelError, load_smpl_model
 
 #: anny's gender axis: 0 = male, 1 = female.
@@ -119,7 +118,7 @@ def read_subjects_table(path: str | Path) -> dict[str, SubjectInfo]:
         raise BodyModelError(f"{path}: subjects table not found")
     try:
         table = pd.read_csv(path, dtype={"subject": str})
-    except Exception as error:  # pandas raises several types for a malformed file
+    except (OSError, ValueError) as error:  # pandas' ParserError, EmptyDataError, UnicodeDecodeError are ValueErrors
         raise BodyModelError(f"{path}: cannot read subjects table ({error})") from None
     if "subject" not in table.columns:
         raise BodyModelError(f"{path}: no 'subject' column (columns: {list(table.columns)})")
@@ -159,10 +158,10 @@ def _anny_body(skeleton: Skeleton, info: SubjectInfo, body_config: Mapping[str, 
                ) -> tuple[BodyMesh, dict[str, float]]:
     from torquelimits.body.anny import anny_body_mesh, fit_anny_phenotype
 
-    anny_data_dir = body_config.get("anny_data_dir")
+    anny_data_dir = body_config["anny_data_dir"]
     phenotype = fit_anny_phenotype(skeleton, height=info.height, mass=info.mass, gender=info.gender,
                                    density=density, anny_data_dir=anny_data_dir)
-    return anny_body_mesh(phenotype, body_config.get("cache_dir"), anny_data_dir), phenotype
+    return anny_body_mesh(phenotype, body_config["cache_dir"], anny_data_dir), phenotype
 
 
 def _smpl_body(skeleton: Skeleton, betas: np.ndarray, model_path: str, clip: str) -> BodyMesh:
@@ -176,17 +175,19 @@ def _smpl_body(skeleton: Skeleton, betas: np.ndarray, model_path: str, clip: str
                           segment_names=skeleton.names)
 
 
-def build_subject_model(subject: str, clip_path: str, corpus: Mapping[str, Any],
+def build_subject_model(subject: str, clip: Motion | str, corpus: Mapping[str, Any],
                         body_config: Mapping[str, Any], info: SubjectInfo | None = None,
                         clip_id: str | None = None) -> tuple[BodyModel, SubjectReport]:
-    """Body model of one subject on the skeleton of ``clip_path`` (see the module docstring).
+    """Body model of one subject on the skeleton of a clip (see the module docstring).
 
     Parameters
     ----------
     subject : str
-    clip_path : str, a clip of the subject, read with :func:`torquelimits.ingest.corpus.read_clip`
+    clip : a clip of the subject: its Motion (the workflow's, from the motion store), or
+        the path of its file, read with :func:`torquelimits.ingest.corpus.read_clip`
     corpus : corpus config entry (format, length_unit, up_axis, body_model, ...)
-    body_config : the ``body`` config (density kg/m³, cache_dir, anny_data_dir, voxel_size m)
+    body_config : the ``body`` config section (density kg/m³, cache_dir, anny_data_dir, voxel_size m);
+        missing keys take the schema's defaults
     info : SubjectInfo from the subjects table (BVH corpora only; AMASS bodies come from betas)
     clip_id : str, for messages
 
@@ -195,11 +196,12 @@ def build_subject_model(subject: str, clip_path: str, corpus: Mapping[str, Any],
     BodyModelError
         Naming the subject and the file when the body cannot be built.
     """
-    density = float(body_config.get("density", DEFAULT_DENSITY))
-    voxel_size = float(body_config.get("voxel_size", DEFAULT_VOXEL_SIZE))
-    fmt = corpus.get("format", "bvh")
+    body_config = config_section("body", dict(body_config))
+    corpus = corpus_config(corpus)
+    density, voxel_size, fmt = float(body_config["density"]), float(body_config["voxel_size"]), corpus["format"]
+    clip_path = clip.source if isinstance(clip, Motion) else str(clip)
     try:
-        motion = read_clip(clip_path, dict(corpus), clip_id=clip_id, subject=subject)
+        motion = clip if isinstance(clip, Motion) else read_clip(clip, corpus, clip_id=clip_id, subject=subject)
         skeleton = motion.skeleton
         if fmt == "amass":
             if "betas" not in motion.meta:
@@ -229,26 +231,35 @@ def build_subject_model(subject: str, clip_path: str, corpus: Mapping[str, Any],
     return model, report
 
 
-def build_subject_models(manifest: pd.DataFrame, corpus: Mapping[str, Any], body_config: Mapping[str, Any]
-                         ) -> tuple[list[BodyModel], list[SubjectReport]]:
+def build_subject_models(manifest: pd.DataFrame, corpus: Mapping[str, Any], body_config: Mapping[str, Any],
+                         stores: Mapping[int, MotionStore]) -> tuple[list[BodyModel], list[SubjectReport]]:
     """Body models of every subject of a manifest, subjects in sorted order.
 
     Parameters
     ----------
-    manifest : DataFrame with at least clip_id, path, subject (the corpus manifest)
+    manifest : DataFrame with at least clip_id, path, sha256, subject, shard (the corpus manifest)
     corpus : corpus config entry; its ``subjects`` CSV (or null) gives height_m, mass_kg, gender
-    body_config : the ``body`` config: density (kg/m³, default 985), cache_dir, anny_data_dir,
-        voxel_size (m, default 0.004)
+    body_config : the ``body`` config section (density kg/m³, cache_dir, anny_data_dir, voxel_size
+        m); missing keys take the schema's defaults
+    stores : the corpus's motion store per shard; each subject's first clip is read from
+        the store of its shard, and its content hash must match the manifest
 
     Returns
     -------
     models : list of BodyModel, one per subject
     reports : list of SubjectReport, same order
     """
-    table = read_subjects_table(corpus["subjects"]) if corpus.get("subjects") else {}
+    for column in ("sha256", "shard"):
+        if column not in manifest.columns:
+            raise BodyModelError(f"manifest lacks column {column!r}")
+    corpus = corpus_config(corpus)
+    table = read_subjects_table(corpus["subjects"]) if corpus["subjects"] else {}
+    rows = manifest.set_index("clip_id")
     models, reports = [], []
-    for subject, (path, clip_id) in _first_clips(manifest).items():
-        model, report = build_subject_model(subject, path, corpus, body_config, table.get(subject),
+    for subject, (_, clip_id) in _first_clips(manifest).items():
+        row = rows.loc[clip_id]
+        motion = stores[int(row["shard"])].read(clip_id, sha256=str(row["sha256"]))
+        model, report = build_subject_model(subject, motion, corpus, body_config, table.get(subject),
                                             clip_id=clip_id)
         models.append(model)
         reports.append(report)

@@ -4,33 +4,17 @@ Everything here is vectorised over frames and joints; the only Python-level loop
 chart corrections of the rotation filter (one by default). Internally quaternions are held
 component-first with time last, ``(4, J, T)``, so every elementwise step is a contiguous sweep.
 
-Decisions (the spec leaves them open):
+What is computed (the reasons are in ``docs/decisions.md``, "Dynamics: kinematics"):
 
-* **Filter on the rotation group.** Quaternions are first made sign-continuous in time (each
-  frame takes the sign closest to the previous frame), then each of the four components is
-  low-pass filtered with the same zero-phase filter and the result is renormalised. Why: the
-  chordal (embedding) average followed by projection is the standard, well-conditioned way to
-  smooth rotations; it has no chart singularity (unlike filtering Euler angles or rotation
-  vectors at 180 degrees), and because every component sees the same real, zero-phase gain, a
-  rotation at constant angular velocity about a fixed axis (components are sinusoids of one
-  frequency) comes back exactly after renormalisation, away from the clip ends. One further
-  low-pass of the residual in the exponential chart around that result removes the attenuation
-  of the harmonics that the (nonlinear) quaternion embedding adds to large, fast swings (see
-  :func:`filter_rotations`); the residual is small, so the chart is far from its singularity.
-* **Filter.** A 2nd-order Butterworth run forwards and backwards (``sosfiltfilt``), i.e. the
-  4th-order zero-lag filter of the biomechanics literature (Winter, *Biomechanics and Motor
-  Control of Human Movement*, 4th ed., 2009, ch. 3). The design cutoff is corrected for the
-  double pass so that the *overall* response is -3 dB at ``cutoff_hz`` (Winter's 0.802 factor,
-  applied to the pre-warped digital frequency).
-* **Default cutoff 6 Hz** (:data:`DEFAULT_CUTOFF_HZ`): Winter's residual analysis for gait
-  markers gives about 6 Hz, and 6-12 Hz is the range used for marker-based kinematics; the
-  joint torques we want depend on accelerations, which amplify noise by (2 pi f)^2, so we take
-  the low end. Measured on CMU 02_01 (walking) with a crude 70 kg rod model: the vertical root
-  force stays within 0.63-1.29 body weights at 6 Hz, 0.43-1.51 at 10 Hz, and -3.5 to 4.7
-  unfiltered. Faster motions (jumps) may warrant a higher cutoff through the config key.
+* **Rotations.** Quaternions are made sign-continuous in time, each of the four components is
+  low-pass filtered with the same zero-phase filter and the result renormalised; one further
+  low-pass of the residual in the exponential chart follows (:func:`filter_rotations`).
+* **Filter.** A Butterworth of order ``filter_order`` run forwards and backwards
+  (``sosfiltfilt``), its design cutoff corrected so that the *overall* response is -3 dB at
+  ``cutoff_hz`` (config ``dynamics.cutoff_hz``; None: unfiltered).
 * **Padding.** Odd (point-reflected) extension by :func:`filter_padding` frames, at least one
-  period of the cutoff, so that most of the start-up transient falls inside the padding. A clip must have
-  more frames than the padding (:class:`ClipTooShortError` otherwise).
+  period of the cutoff. A clip must have more frames than the padding
+  (:class:`ClipTooShortError` otherwise).
 * **Derivatives.** Three-point stencils in the exponential chart centred on each frame:
   with ``u+ = log(q_t^-1 q_{t+1})`` and ``u- = log(q_{t-1}^-1 q_t)`` the body angular velocity is
   ``(u+ + u-) / (2 dt)`` and the angular acceleration ``(u+ - u-) / dt^2``, both second-order
@@ -47,12 +31,12 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import signal
 
+from torquelimits.core.config import config_section
 from torquelimits.core.rotations import conjugate_cf, exp_cf, log_cf, multiply_cf, sign_continuous_cf
 
-#: Default low-pass cutoff, Hz (see module docstring for the reason).
-DEFAULT_CUTOFF_HZ = 6.0
-#: Order of the Butterworth filter for one pass (the zero-phase filter has twice this order).
-DEFAULT_FILTER_ORDER = 2
+#: Keyword defaults: the config schema's ``dynamics`` section (cutoff_hz in Hz, filter_order of
+#: one pass; the zero-phase filter has twice this order).
+_DYNAMICS = config_section("dynamics")
 #: Low-pass passes in the exponential chart after the component filter (see filter_rotations).
 DEFAULT_CHART_CORRECTIONS = 1
 #: Tolerated deviation of an input quaternion's norm from 1 before it is an error.
@@ -115,7 +99,7 @@ class Kinematics:
 # --------------------------------------------------------------------------- filtering
 
 
-def lowpass_sos(frame_rate: float, cutoff_hz: float, order: int = DEFAULT_FILTER_ORDER) -> np.ndarray:
+def lowpass_sos(frame_rate: float, cutoff_hz: float, order: int = _DYNAMICS["filter_order"]) -> np.ndarray:
     """Butterworth sections whose forward-backward (zero-phase) response is -3 dB at ``cutoff_hz``.
 
     Parameters
@@ -146,7 +130,7 @@ def lowpass_sos(frame_rate: float, cutoff_hz: float, order: int = DEFAULT_FILTER
     return signal.butter(order, design_hz, btype="lowpass", fs=frame_rate, output="sos")
 
 
-def filter_padding(frame_rate: float, cutoff_hz: float, order: int = DEFAULT_FILTER_ORDER) -> int:
+def filter_padding(frame_rate: float, cutoff_hz: float, order: int = _DYNAMICS["filter_order"]) -> int:
     """Frames of odd extension used at each clip end: the larger of SciPy's default and one cutoff period.
 
     Returns
@@ -158,7 +142,7 @@ def filter_padding(frame_rate: float, cutoff_hz: float, order: int = DEFAULT_FIL
     return int(max(scipy_default, np.ceil(frame_rate / cutoff_hz)))
 
 
-def minimum_frames(frame_rate: float, cutoff_hz: float | None, order: int = DEFAULT_FILTER_ORDER) -> int:
+def minimum_frames(frame_rate: float, cutoff_hz: float | None, order: int = _DYNAMICS["filter_order"]) -> int:
     """Fewest frames :func:`joint_kinematics` accepts (3 for the stencils, more for the filter)."""
     if cutoff_hz is None:
         return 3
@@ -166,7 +150,7 @@ def minimum_frames(frame_rate: float, cutoff_hz: float | None, order: int = DEFA
 
 
 def lowpass(
-    x: np.ndarray, frame_rate: float, cutoff_hz: float, order: int = DEFAULT_FILTER_ORDER, axis: int = 0
+    x: np.ndarray, frame_rate: float, cutoff_hz: float, order: int = _DYNAMICS["filter_order"], axis: int = 0
 ) -> np.ndarray:
     """Zero-phase Butterworth low-pass along the time axis.
 
@@ -210,7 +194,7 @@ def filter_rotations(
     rotations: np.ndarray,
     frame_rate: float,
     cutoff_hz: float,
-    order: int = DEFAULT_FILTER_ORDER,
+    order: int = _DYNAMICS["filter_order"],
     chart_corrections: int = DEFAULT_CHART_CORRECTIONS,
 ) -> np.ndarray:
     """Low-pass unit quaternions on the rotation group.
@@ -286,24 +270,6 @@ def _rotation_derivatives_last(q: np.ndarray, frame_rate: float) -> tuple[np.nda
     return _three_point(forward, second_forward, second_backward, 1.0 / frame_rate)
 
 
-def rotation_derivatives(rotations: np.ndarray, frame_rate: float) -> tuple[np.ndarray, np.ndarray]:
-    """Body angular velocity and acceleration of rotation trajectories by central differences on SO(3).
-
-    Parameters
-    ----------
-    rotations : (T, ..., 4) float, unit quaternions (x, y, z, w), T >= 3
-    frame_rate : float, Hz
-
-    Returns
-    -------
-    angular_velocity : (T, ..., 3) float, rad/s, in the rotating (body) frame
-    angular_acceleration : (T, ..., 3) float, rad/s^2, derivative of the body components
-    """
-    q = np.ascontiguousarray(np.moveaxis(np.asarray(rotations, dtype=float), (0, -1), (-1, 0)))
-    omega, alpha = _rotation_derivatives_last(q, frame_rate)
-    return np.moveaxis(omega, (0, -1), (-1, 0)), np.moveaxis(alpha, (0, -1), (-1, 0))
-
-
 def position_derivatives(positions: np.ndarray, frame_rate: float) -> tuple[np.ndarray, np.ndarray]:
     """Velocity and acceleration by the same three-point stencils, (T, ...) m -> (T, ...) m/s, m/s^2."""
     x = np.moveaxis(np.asarray(positions, dtype=float), 0, -1)
@@ -342,8 +308,8 @@ def joint_kinematics(
     root_position: np.ndarray,
     rotations: np.ndarray,
     frame_rate: float,
-    cutoff_hz: float | None = DEFAULT_CUTOFF_HZ,
-    filter_order: int = DEFAULT_FILTER_ORDER,
+    cutoff_hz: float | None = _DYNAMICS["cutoff_hz"],
+    filter_order: int = _DYNAMICS["filter_order"],
     chart_corrections: int = DEFAULT_CHART_CORRECTIONS,
 ) -> Kinematics:
     """Low-pass a clip and differentiate it: root linear and every segment's angular motion.
@@ -355,7 +321,7 @@ def joint_kinematics(
         the root's relative to the world)
     frame_rate : float, Hz
     cutoff_hz : float or None, Hz
-        -3 dB frequency of the zero-phase Butterworth (default :data:`DEFAULT_CUTOFF_HZ`, see the
+        -3 dB frequency of the zero-phase Butterworth (default: the config schema's ``dynamics.cutoff_hz``, see the
         module docstring for why); None differentiates the raw data.
     filter_order : int
         Order of one filter pass (the zero-phase filter has twice this order).

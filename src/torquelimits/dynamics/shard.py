@@ -16,29 +16,29 @@ This module only ties the pieces together, in the order of the paper's Section 4
 
 from __future__ import annotations
 
-import os
 import time
 from contextlib import contextmanager
 from dataclasses import dataclass, field
-from typing import Any, Iterator
+from typing import Any, Iterator, Mapping
 
 import numpy as np
 import pandas as pd
-import pyarrow as pa
-import pyarrow.parquet as pq
 
 from torquelimits.body.segments import BodyModel
-from torquelimits.dynamics.qp import DEFAULT_FORCE_TOL, DEFAULT_INFEASIBLE_RTOL, solve_contact_forces
-from torquelimits.dynamics.contacts import (DEFAULT_GROUND_PERCENTILE, DEFAULT_HEIGHT_TOL, DEFAULT_SPEED_TOL, GroundPlane,
-                                   detect_contacts, estimate_ground)
-from torquelimits.core.rotations import quaternion_log
-from torquelimits.dynamics.kinematics import DEFAULT_CUTOFF_HZ, DEFAULT_FILTER_ORDER, Kinematics, joint_kinematics
+from torquelimits.core.atomic import atomic_path
+from torquelimits.core.config import config_section
 from torquelimits.core.motion import Motion, MotionError, forward_kinematics
+from torquelimits.core.tables import CLIP_SUMMARY, REJECTED_CLIPS
+from torquelimits.dynamics.contacts import GroundPlane, detect_contacts, estimate_ground
+from torquelimits.dynamics.kinematics import Kinematics, KinematicsError, joint_kinematics
+from torquelimits.dynamics.qp import (STATUS_FAILED, STATUS_INFEASIBLE, STATUS_NO_CONTACT,
+                                       solve_contact_forces)
+from torquelimits.ingest.motion_store import MotionStore
 from torquelimits.dynamics.rnea import external_generalized_forces, rnea
+from torquelimits.dynamics.samples import ClipDynamics, SamplesWriter, clip_summary, samples_table
 
 #: Frames of one subject that RNEA and the QP take at once: large enough that per-call
-#: overheads vanish (720-frame clips one by one ran the stage at 60 % of the speed of
-#: 2880-frame clips), small enough to bound memory (benchmarks/bench_dynamics.py prints it).
+#: overheads vanish, small enough to bound memory (docs/decisions.md, "Dynamics: shard driver").
 BATCH_FRAMES = 16384
 #: Feet the stage requires: a clip whose skeleton has none of them cannot stand on the ground.
 FOOT_SEGMENTS = ("LeftFoot", "RightFoot", "LeftToeBase", "RightToeBase")
@@ -46,65 +46,40 @@ FOOT_SEGMENTS = ("LeftFoot", "RightFoot", "LeftToeBase", "RightToeBase")
 
 @dataclass(frozen=True)
 class DynamicsSettings:
-    """Settings of the dynamics stage (config sections ``dynamics``, ``contacts``, ``qp``)."""
+    """Settings of the dynamics stage: the config sections ``dynamics``, ``contacts`` and ``qp``.
 
-    cutoff_hz: float | None = DEFAULT_CUTOFF_HZ
-    filter_order: int = DEFAULT_FILTER_ORDER
-    gravity: float = 9.81
-    height_tol: float = DEFAULT_HEIGHT_TOL
-    speed_tol: float = DEFAULT_SPEED_TOL
-    ground_percentile: float = DEFAULT_GROUND_PERCENTILE
-    mu: float = 1.0
-    sides: int = 4
-    eps: float = 1e-4
-    solver: str = "daqp"
-    solver_options: dict[str, Any] = field(default_factory=dict)
-    batch: int = 1024
-    threads: int = 2
-    force_tol: float = DEFAULT_FORCE_TOL
-    infeasible_rtol: float = DEFAULT_INFEASIBLE_RTOL
-
-    @classmethod
-    def from_config(cls, config: dict[str, Any]) -> "DynamicsSettings":
-        d, c, q = config.get("dynamics", {}), config.get("contacts", {}), config.get("qp", {})
-        defaults = cls()
-        return cls(cutoff_hz=d.get("cutoff_hz", defaults.cutoff_hz), gravity=d.get("gravity", defaults.gravity),
-                   filter_order=d.get("filter_order", defaults.filter_order),
-                   height_tol=c.get("height_tol", defaults.height_tol), speed_tol=c.get("speed_tol", defaults.speed_tol),
-                   ground_percentile=c.get("ground_percentile", defaults.ground_percentile),
-                   mu=c.get("mu", defaults.mu), sides=c.get("sides", defaults.sides), eps=q.get("eps", defaults.eps),
-                   solver=q.get("solver", defaults.solver), solver_options=dict(q.get("solver_options") or {}),
-                   batch=q.get("batch", defaults.batch), threads=q.get("threads", defaults.threads),
-                   force_tol=q.get("force_tol", defaults.force_tol),
-                   infeasible_rtol=q.get("infeasible_rtol", defaults.infeasible_rtol))
-
-
-@dataclass(frozen=True)
-class ClipDynamics:
-    """Everything the stage computes for one clip (T frames, J joints, C contact points).
-
-    Attributes
-    ----------
-    kinematics : Kinematics (filtered)
-    contact_points : (T, C, 3) m, world positions of the candidate points
-    contact_segments : (C,) int, segment index of each candidate point
-    active : (T, C) bool, contact flags
-    ground : GroundPlane, the clip's ground (m)
-    forces : (T, C, 3) N, ground reaction force at each point (world axes)
-    status : (T,) str, QP status per frame
-    root_residual : (T, 6) N and N·m, root wrench left unexplained (force, moment)
-    joint_torques : (T, J, 3) N·m, torque the parent exerts on segment j, segment frame j
+    Build it with :meth:`from_config`, which fills every missing key from the config schema;
+    the fields carry the keys' names, units and meaning (see the schema's descriptions).
     """
 
-    kinematics: Kinematics
-    contact_points: np.ndarray
-    contact_segments: np.ndarray
-    active: np.ndarray
-    ground: GroundPlane
-    forces: np.ndarray
-    status: np.ndarray
-    root_residual: np.ndarray
-    joint_torques: np.ndarray
+    cutoff_hz: float | None
+    filter_order: int
+    gravity: float
+    height_tol: float
+    speed_tol: float
+    ground_percentile: float
+    mu: float
+    sides: int
+    eps: float
+    solver: str
+    solver_options: dict[str, Any] | None
+    batch: int
+    force_tol: float
+    infeasible_rtol: float
+    #: Threads of the mapped QP evaluation: a job resource (Snakemake ``threads``), not config.
+    threads: int = 1
+
+    @classmethod
+    def from_config(cls, config: Mapping[str, Any] | None = None, threads: int = 1) -> "DynamicsSettings":
+        """Settings from a config with (some of) the sections ``dynamics``, ``contacts``, ``qp``.
+
+        Other sections are ignored; a missing section or key takes the schema's default, and an
+        unknown key raises :class:`~torquelimits.core.config.ConfigError`.
+        """
+        config = config or {}
+        sections = {name: config_section(name, config[name] if name in config else None)
+                    for name in ("dynamics", "contacts", "qp")}
+        return cls(**sections["dynamics"], **sections["contacts"], **sections["qp"], threads=threads)
 
 
 @contextmanager
@@ -164,7 +139,7 @@ def clip_contacts(motion: Motion, body: BodyModel, settings: DynamicsSettings,
         try:
             kin = joint_kinematics(motion.root_position, motion.rotations, motion.frame_rate, settings.cutoff_hz,
                                    settings.filter_order)
-        except ValueError as exc:
+        except KinematicsError as exc:  # the clip's data (too short, NaN, not unit quaternions)
             raise MotionError(f"{where}: {exc}") from None
     with _timed(timings, "contacts"):
         segments, local_points = contact_candidates(body, skeleton.names)
@@ -191,8 +166,7 @@ def solve_dynamics(clips: list[ClipContacts], body: BodyModel, settings: Dynamic
     """Contact forces and joint torques of clips of one subject, all frames in one pass.
 
     RNEA, the QP and the torques are frame by frame, so the clips' frames are stacked and
-    processed together: per-call overheads (31 bodies, a few contact counts) are paid once per
-    batch rather than once per clip, which matters for corpora of short clips.
+    processed together (per-call overheads are paid once per batch, not once per clip).
     """
     skeleton = clips[0].motion.skeleton
     kin = _concatenate([c.kinematics for c in clips])
@@ -205,7 +179,7 @@ def solve_dynamics(clips: list[ClipContacts], body: BodyModel, settings: Dynamic
     with _timed(timings, "qp"):
         solution = solve_contact_forces(free.root_wrench, points, kin.root_position, active, mu=settings.mu,
                                         sides=settings.sides, eps=settings.eps, solver=settings.solver,
-                                        solver_options=settings.solver_options or None, batch=settings.batch,
+                                        solver_options=settings.solver_options, batch=settings.batch,
                                         threads=settings.threads, force_tol=settings.force_tol,
                                         infeasible_rtol=settings.infeasible_rtol)
     with _timed(timings, "rnea"):
@@ -218,7 +192,7 @@ def solve_dynamics(clips: list[ClipContacts], body: BodyModel, settings: Dynamic
         torques = free.joint_torques - supplied.joint_torques
     residual = free.root_wrench - supplied.root_wrench
     status = solution.status.copy()
-    failed = status == "failed"
+    failed = status == STATUS_FAILED
     torques[failed] = np.nan  # a failed frame never silently becomes a number
     residual[failed] = np.nan
     # The QP calls a frame infeasible when its contacts leave more than infeasible_rtol of the
@@ -226,8 +200,8 @@ def solve_dynamics(clips: list[ClipContacts], body: BodyModel, settings: Dynamic
     # real flight phase only if its root needs (almost) no force: beyond infeasible_rtol of
     # body weight (e.g. a low-pass-smeared take-off) it is just as inconsistent.
     weight = float(np.sum(body.mass)) * settings.gravity
-    lifted = (status == "no_contact") & (np.linalg.norm(free.root_wrench[:, :3], axis=1) > settings.infeasible_rtol * weight)
-    status[lifted] = "infeasible"
+    lifted = (status == STATUS_NO_CONTACT) & (np.linalg.norm(free.root_wrench[:, :3], axis=1) > settings.infeasible_rtol * weight)
+    status[lifted] = STATUS_INFEASIBLE
     results, start = [], 0
     for clip in clips:
         frames = slice(start, start + clip.kinematics.n_frames)
@@ -257,91 +231,28 @@ def clip_dynamics(motion: Motion, body: BodyModel, settings: DynamicsSettings,
     return solve_dynamics([clip_contacts(motion, body, settings, timings)], body, settings, timings)[0]
 
 
-def samples_table(motion: Motion, result: ClipDynamics, corpus: str) -> pa.Table:
-    """The per-(frame, joint) samples of one clip in the schema of ``docs/conventions.md``.
-
-    Frames whose QP failed are left out (their torques are not numbers); the clip summary
-    counts them. Built directly as an Arrow table: the string columns repeat a handful of
-    values, which Arrow builds from dictionary indices far faster than pandas from objects.
-    """
-    kin = result.kinematics
-    n_joints = motion.skeleton.n_joints
-    keep = np.flatnonzero(result.status != "failed")
-    joints = np.arange(1, n_joints)
-    n_rows = len(keep) * len(joints)
-    frame = np.repeat(keep, len(joints))
-    rotvec = quaternion_log(kin.rotations[keep][:, joints].reshape(-1, 4))
-    omega = kin.angular_velocity[keep][:, joints].reshape(-1, 3)
-    tau = result.joint_torques[keep][:, joints].reshape(-1, 3)
-    grf = np.nansum(np.where(result.active[..., None], result.forces, 0.0), axis=1)  # (T, 3)
-    residual = result.root_residual
-    status_values, status_index = np.unique(result.status[keep].astype(str), return_inverse=True)
-
-    def strings(dictionary, indices) -> pa.Array:
-        # Kept as dictionary arrays: Parquet stores them as dictionary pages and readers get
-        # small integer codes back, never one Python string per row.
-        return pa.DictionaryArray.from_arrays(pa.array(indices, pa.int32()), pa.array(dictionary, pa.string()))
-
-    def per_frame(values: np.ndarray) -> np.ndarray:
-        return np.repeat(values[keep].astype(np.float32), len(joints))
-
-    columns = {
-        "corpus": strings([corpus], np.zeros(n_rows, np.int32)),
-        "clip": strings([motion.clip_id], np.zeros(n_rows, np.int32)),
-        "subject": strings([motion.subject], np.zeros(n_rows, np.int32)),
-        "frame": frame.astype(np.int32), "time": (frame / motion.frame_rate).astype(np.float32),
-        "joint": strings(list(motion.skeleton.names), np.tile(joints, len(keep)).astype(np.int32)),
-        **{f"{name}_{axis}": values[:, a].astype(np.float32)
-           for name, values in (("rot", rotvec), ("omega", omega), ("tau", tau)) for a, axis in enumerate("xyz")},
-        "n_contacts": np.repeat(result.active[keep].sum(axis=1).astype(np.int16), len(joints)),
-        "grf_x": per_frame(grf[:, 0]), "grf_y": per_frame(grf[:, 1]), "grf_z": per_frame(grf[:, 2]),
-        "residual_force": per_frame(np.linalg.norm(residual[:, :3], axis=1)),
-        "residual_moment": per_frame(np.linalg.norm(residual[:, 3:], axis=1)),
-        "qp_status": strings(list(status_values), np.repeat(status_index.astype(np.int32), len(joints))),
-    }
-    return pa.table(columns, schema=SAMPLE_SCHEMA)
-
-
-def clip_summary(motion: Motion, body: BodyModel, result: ClipDynamics, corpus: str,
-                 gravity: float = 9.81) -> dict[str, Any]:
-    """One row of the per-clip summary: residual force as % of body weight, contact fraction."""
-    weight = body.total_mass * gravity
-    residual = np.linalg.norm(result.root_residual[:, :3], axis=1)
-    finite = residual[np.isfinite(residual)]
-    status = result.status
-    grf_z = np.nansum(np.where(result.active, result.forces[..., 2], 0.0), axis=1)
-    return {
-        "corpus": corpus, "clip": motion.clip_id, "subject": motion.subject, "frames": motion.n_frames,
-        "body_mass_kg": body.total_mass,
-        "residual_force_median_pct_bw": float(np.median(finite) / weight * 100) if len(finite) else np.nan,
-        "residual_force_p95_pct_bw": float(np.percentile(finite, 95) / weight * 100) if len(finite) else np.nan,
-        "contact_fraction": float(np.mean(result.active.any(axis=1))),
-        "mean_grf_z_pct_bw": float(np.mean(grf_z) / weight * 100),
-        "ground_height_m": result.ground.height,
-        "ground_tilt_deg": float(np.degrees(np.arctan(np.hypot(*result.ground.slope)))),
-        **{f"frames_{s}": int(np.sum(status == s)) for s in ("ok", "no_contact", "infeasible", "failed")},
-    }
-
-
-
 def process_shard(manifest: pd.DataFrame, corpus: dict[str, Any], bodies: dict[str, BodyModel],
-                  settings: DynamicsSettings, samples_path: str, strict: bool = False,
+                  settings: DynamicsSettings, samples_path: str, store: MotionStore, strict: bool = False,
                   log=None, timings: dict[str, float] | None = None) -> tuple[pd.DataFrame, pd.DataFrame]:
     """Run the stage on every clip of a shard, streaming samples into one Parquet file.
 
     Clips are taken subject by subject; the frame-by-frame steps run on up to
-    :data:`BATCH_FRAMES` frames of one subject at a time and the samples are streamed out (a
-    ``pyarrow.parquet.ParquetWriter``), so memory does not grow with the number of clips. A
+    :data:`BATCH_FRAMES` frames of one subject at a time and the samples are streamed out
+    (:class:`~torquelimits.dynamics.samples.SamplesWriter`: one row group per joint and chunk of
+    frames), so memory does not grow with the number of clips. A
     clip that fails is listed in the returned rejected table with its reason and the shard goes
     on, unless ``strict``.
 
     Parameters
     ----------
-    manifest : the shard's rows of the corpus manifest (clip_id, path, subject, ...)
-    corpus : the corpus config entry (format, length unit, ...)
+    manifest : the shard's rows of the corpus manifest (clip_id, path, sha256, subject, ...)
+    corpus : the corpus config entry (its ``name`` goes into the samples)
     bodies : body model per subject
     settings : DynamicsSettings
-    samples_path : output Parquet file (written even when every clip is rejected)
+    samples_path : output Parquet file (written even when every clip is rejected); written
+        under a temporary name and renamed when complete
+    store : the shard's motion store (:class:`~torquelimits.ingest.motion_store.MotionStore`);
+        each clip's content hash must match its manifest row
     strict : raise on the first bad clip instead of listing it
     log : callable taking a message, optional
     timings : dict, optional; wall time per step (s) is added to it
@@ -351,10 +262,8 @@ def process_shard(manifest: pd.DataFrame, corpus: dict[str, Any], bodies: dict[s
     summaries : one row per processed clip (:func:`clip_summary`)
     rejected : clip_id, path, reason
     """
-    from torquelimits.ingest.corpus import read_clip
-
     summaries, rejected = [], []
-    writer = SamplesWriter(samples_path)
+    writer: SamplesWriter | None = None
     pending: list[ClipContacts] = []
 
     def reject(clip_id: str, path: str, exc: Exception) -> None:
@@ -382,93 +291,30 @@ def process_shard(manifest: pd.DataFrame, corpus: dict[str, Any], bodies: dict[s
                     f"{s['residual_force_median_pct_bw']:.1f} % BW, contact in {100 * s['contact_fraction']:.0f} %")
         pending.clear()
 
-    try:
+    def process_rows() -> None:
         for row in manifest.sort_values(["subject", "clip_id"]).itertuples():
             if pending and (row.subject != pending[0].motion.subject
                             or sum(c.kinematics.n_frames for c in pending) >= BATCH_FRAMES):
                 flush()
             try:
                 with _timed(timings, "read"):
-                    motion = read_clip(row.path, corpus, clip_id=row.clip_id, subject=row.subject)
+                    motion = store.read(row.clip_id, sha256=row.sha256)
                 if row.subject not in bodies:
                     raise MotionError(f"{row.path}: no body model for subject {row.subject!r}")
                 pending.append(clip_contacts(motion, bodies[row.subject], settings, timings))
-            except (MotionError, ValueError) as exc:
+            except (MotionError, OSError) as exc:  # a bad or unreadable clip; anything else is a bug
                 reject(row.clip_id, row.path, exc)
         flush()
-        with _timed(timings, "write"):
-            writer.close()
-    except BaseException:
-        writer.abort()
-        raise
-    return pd.DataFrame(summaries), pd.DataFrame(rejected, columns=["clip_id", "path", "reason"])
 
-
-STRING_COLUMNS = ["corpus", "clip", "subject", "joint", "qp_status"]
-_STRING = pa.dictionary(pa.int32(), pa.string())
-#: The samples table (docs/conventions.md): strings as dictionary codes, values as float32
-#: (7 significant digits: far finer than motion capture resolves; half the bytes of float64).
-SAMPLE_SCHEMA = pa.schema(
-    [("corpus", _STRING), ("clip", _STRING), ("subject", _STRING), ("frame", pa.int32()),
-     ("time", pa.float32()), ("joint", _STRING)]
-    + [(f"{q}_{a}", pa.float32()) for q in ("rot", "omega", "tau") for a in "xyz"]
-    + [("n_contacts", pa.int16())] + [(c, pa.float32()) for c in ("grf_x", "grf_y", "grf_z", "residual_force",
-                                                                    "residual_moment")]
-    + [("qp_status", _STRING)])
-#: Rows gathered before they are written as one row group per joint (about 34,000 frames of
-#: a 31-joint skeleton): readers of one joint then skip every other row group by the footer
-#: statistics (benchmarks/bench_corpus_scale.py).
-ROW_GROUP_ROWS = 1 << 20
-
-
-class SamplesWriter:
-    """Stream samples tables into one Parquet file, one row group per joint and chunk of frames.
-
-    Tables are gathered until :data:`ROW_GROUP_ROWS` rows, then written sorted by joint
-    (stable, so each joint's rows keep their order): a reader of one joint reads ~1/30 of the
-    file. The file is written under a temporary name and renamed by :meth:`close`.
-    """
-
-    def __init__(self, path: str) -> None:
-        self.path = str(path)
-        self._tmp = f"{self.path}.tmp"
-        self._writer = pq.ParquetWriter(self._tmp, SAMPLE_SCHEMA, use_dictionary=STRING_COLUMNS,
-                                        write_statistics=["joint", "clip", "frame"])
-        self._tables: list[pa.Table] = []
-        self._rows = 0
-
-    def add(self, table: pa.Table) -> None:
-        """Queue one clip's samples (schema :data:`SAMPLE_SCHEMA`)."""
-        self._tables.append(table)
-        self._rows += table.num_rows
-        if self._rows >= ROW_GROUP_ROWS:
-            self._write()
-
-    def _write(self) -> None:
-        if not self._rows:
-            return
-        table = pa.concat_tables(self._tables).unify_dictionaries().combine_chunks()
-        joint = table.column("joint").chunk(0)
-        codes = joint.indices.to_numpy(zero_copy_only=False)
-        names = np.asarray(joint.dictionary.to_pylist(), dtype=object)
-        order = np.argsort(names[codes], kind="stable")
-        table = table.take(pa.array(order))
-        sorted_names = names[codes[order]]
-        starts = np.concatenate(([0], np.flatnonzero(sorted_names[1:] != sorted_names[:-1]) + 1, [len(order)]))
-        for start, stop in zip(starts[:-1], starts[1:]):
-            self._writer.write_table(table.slice(start, stop - start), row_group_size=stop - start)
-        self._tables, self._rows = [], 0
-
-    def close(self) -> None:
-        """Write what is queued, close the file and move it into place."""
-        self._write()
-        self._writer.close()
-        os.replace(self._tmp, self.path)
-
-    def abort(self) -> None:
-        """Close and remove the temporary file (after an error)."""
+    # Samples go to a temporary file renamed when the shard is complete: a killed job leaves
+    # no truncated Parquet file under the final name.
+    with atomic_path(samples_path) as tmp:
+        writer = SamplesWriter(tmp)
         try:
-            self._writer.close()
+            process_rows()
         finally:
-            if os.path.exists(self._tmp):
-                os.remove(self._tmp)
+            with _timed(timings, "write"):
+                writer.close()
+    return (pd.DataFrame(summaries, columns=CLIP_SUMMARY.names),
+            pd.DataFrame(rejected, columns=REJECTED_CLIPS.names))
+

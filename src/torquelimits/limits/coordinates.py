@@ -15,6 +15,10 @@ for BVH corpora such as CMU is the T pose with straight knees and elbows; the
 straight limb is therefore zero.  Torque is positive when it acts in the
 flexion direction, so a positive torque at a positive velocity is concentric
 flexion.
+
+Over 400 lines: the joint configuration (``DEFAULT_JOINTS``, :func:`parse_joint_config`) is
+being reworked for skeleton families by the canonical-joints work, which moves it to a module
+of its own; splitting it here first would only collide with that change.
 """
 from __future__ import annotations
 
@@ -24,6 +28,9 @@ from typing import Any, Iterable, Mapping
 import numpy as np
 import pandas as pd
 from scipy.spatial.transform import Rotation
+
+from torquelimits.core.config import config_section
+from torquelimits.core.tables import LIMITS_SAMPLE_COLUMNS, OMEGA_COLUMNS, ROT_COLUMNS, TAU_COLUMNS
 
 HINGE = "hinge"
 BALL = "ball"
@@ -44,13 +51,11 @@ DEFAULT_JOINTS: dict[str, dict[str, Any]] = {
     "neck_lower": {"kind": BALL, "sides": {"center": "Neck"}},
     "neck_upper": {"kind": BALL, "sides": {"center": "Neck1"}},
 }
-DEFAULT_QP_STATUS_USED = ("ok", "no_contact")
+#: Keyword default: the config schema's ``limits.qp_status_used``.
+DEFAULT_QP_STATUS_USED = tuple(config_section("limits")["qp_status_used"])
 
-ROT_COLUMNS = ("rot_x", "rot_y", "rot_z")
-OMEGA_COLUMNS = ("omega_x", "omega_y", "omega_z")
-TAU_COLUMNS = ("tau_x", "tau_y", "tau_z")
-REQUIRED_COLUMNS = ("corpus", "clip", "subject", "frame", "joint", "qp_status",
-                    *ROT_COLUMNS, *OMEGA_COLUMNS, *TAU_COLUMNS)
+#: The samples columns this stage reads (:data:`torquelimits.core.tables.LIMITS_SAMPLE_COLUMNS`).
+REQUIRED_COLUMNS = LIMITS_SAMPLE_COLUMNS
 
 SIGN_CONVENTION = (
     "hinge: angle = twist of the joint's local rotation about the flexion axis "

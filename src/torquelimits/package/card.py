@@ -11,7 +11,7 @@ import pandas as pd
 
 from torquelimits.limits import coordinates as jc
 from torquelimits.limits.fit import FittedLimit
-from torquelimits.package.provenance import to_jsonable
+from torquelimits.package.provenance import content_config, to_jsonable
 
 
 def write_plots(directory: Path, fitted: Sequence[FittedLimit], coords: pd.DataFrame,
@@ -79,7 +79,7 @@ def model_card(name: str, version: str, summary: pd.DataFrame, data: Mapping[str
         (:func:`torquelimits.package.parts.data_statistics`)
     """
     corpora, n_clips, n_frames, subjects = data["corpora"], data["n_clips"], data["n_frames"], data["subjects"]
-    body = full_config.get("body", "not given in the config")
+    body = content_config(full_config)["body"]
     grid, train = limits["grid"], limits["training"]
     lines = [
         f"# Torque limits `{name}` version {version}", "",

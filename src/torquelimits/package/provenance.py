@@ -11,6 +11,8 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 import pandas as pd
 
+from torquelimits.core.config import complete_config
+
 
 def corpus_content_hash(manifests: Sequence[pd.DataFrame]) -> str:
     """SHA-256 over the sorted (clip_id, sha256) pairs of the input corpora.
@@ -39,6 +41,41 @@ def corpus_content_hash(manifests: Sequence[pd.DataFrame]) -> str:
     return digest.hexdigest()
 
 
+#: Keys of a section that say where files are, not what the package contains.
+PATH_KEYS = {"body": ("cache_dir", "anny_data_dir"), "limits": ("models_dir",),
+             "corpora": ("path", "subjects", "body_model")}
+#: Sections that determine a package's content (with the corpora's content hash in ``inputs``;
+#: the package name and version are fields of their own).
+CONTENT_SECTIONS = ("corpora", "body", "dynamics", "contacts", "qp", "limits")
+
+
+def content_config(config: Mapping[str, Any], limits: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """The part of a config that determines a package's content: its identity, not its paths.
+
+    The sections :data:`CONTENT_SECTIONS`, completed from the schema, without the
+    :data:`PATH_KEYS` (``results``, ``demo``, ``strict``, ``model`` and every path are left
+    out: moving the outputs or a cache must not make a rerun a different package; what a path
+    points to is covered by the corpora's content hash and the samples files' hashes).
+
+    Parameters
+    ----------
+    config : mapping, the pipeline's config
+    limits : mapping, optional; the resolved ``limits`` section actually used, if not ``config``'s
+    """
+    completed = complete_config(config)
+    if limits is not None:
+        completed["limits"] = dict(limits)
+    content: dict[str, Any] = {}
+    for name in CONTENT_SECTIONS:
+        drop = PATH_KEYS.get(name, ())
+        section = completed[name]
+        if isinstance(section, list):
+            content[name] = [{k: v for k, v in entry.items() if k not in drop} for entry in section]
+        else:
+            content[name] = {k: v for k, v in section.items() if k not in drop}
+    return content
+
+
 def file_sha256(path: Path) -> str:
     """Hex SHA-256 of a file's bytes."""
     digest = hashlib.sha256()
@@ -63,7 +100,13 @@ def library_versions() -> dict[str, str]:
 
 
 def git_state(repo: Path | None = None) -> dict[str, Any]:
-    """Current commit and dirtiness of the source tree (read-only git calls)."""
+    """Commit, commit time and dirtiness of a checkout (read-only git calls).
+
+    Parameters
+    ----------
+    repo : the checkout; the workflow passes the folder of its Snakefile. Default: the
+        checkout this module was imported from (which may be another one).
+    """
     repo = Path(repo) if repo else Path(__file__).resolve().parents[3]
 
     def run(*args: str) -> str | None:
@@ -76,7 +119,8 @@ def git_state(repo: Path | None = None) -> dict[str, Any]:
 
     commit = run("rev-parse", "HEAD")
     status = run("status", "--porcelain")
-    return {"commit": commit, "dirty": None if status is None else bool(status)}
+    return {"commit": commit, "dirty": None if status is None else bool(status),
+            "commit_time": run("log", "-1", "--format=%cI") if commit else None}
 
 
 def to_jsonable(value: Any) -> Any:

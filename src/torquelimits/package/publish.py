@@ -7,12 +7,13 @@ joint, side and limit, ``grids.parquet``, ``samples_summary.parquet``,
 Publishing is atomic: the package is written into a temporary sibling directory and
 renamed into place.  A version is never overwritten.  If it already exists, its
 *content identity* is compared with the new one: every field of the manifest except
-``created_at``, ``git`` and ``versions`` (the file hashes, the full config, the
-input-corpus hashes and row counts).  Equal identity is a no-op; a difference raises
-:class:`PackageVersionConflict`.  The git commit and library versions are provenance
-of the first publication, not content: a rerun after an unrelated commit that
-reproduces every byte must not fail, and a library change that alters any byte is
-caught by the file hashes.
+:data:`IDENTITY_EXCLUDED` (the file hashes, the content config, the input-corpus hashes and
+row counts).  Equal identity is a no-op; a difference raises :class:`PackageVersionConflict`.
+The full ``config`` and ``limits_config`` are recorded but are not identity: they hold output
+paths (``results``, ``body.cache_dir``, ``limits.models_dir``), and moving outputs does not
+change a package; ``content_config``
+(:func:`~torquelimits.package.provenance.content_config`) is the identity's config. The git
+commit and library versions are provenance of the first publication, not content.
 """
 
 from __future__ import annotations
@@ -20,23 +21,28 @@ from __future__ import annotations
 import datetime as _dt
 import json
 import os
+import re
 import shutil
 import tempfile
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 import pandas as pd
 
+from torquelimits.core.config import complete_config
 from torquelimits.limits import coordinates as jc
 from torquelimits.limits.fit import fit_limit_models, resolve_limits_config
 from torquelimits.limits.stream import frame_runs
 from torquelimits.package.card import model_card
 from torquelimits.package.parts import Parts, data_statistics, read_parts, write_part
-from torquelimits.package.provenance import corpus_content_hash, file_sha256, git_state, library_versions, to_jsonable
+from torquelimits.package.provenance import (content_config, corpus_content_hash, file_sha256, git_state,
+                                             library_versions, to_jsonable)
 
 PACKAGE_FORMAT = 1
-IDENTITY_EXCLUDED = ("created_at", "git", "versions")
+#: Manifest fields that are provenance, not content (see the module docstring).
+IDENTITY_EXCLUDED = ("created_at", "git", "versions", "config", "limits_config")
 
 
 class PackageError(ValueError):
@@ -67,7 +73,7 @@ def write_package(directory: Path, parts: Parts, *, name: str, version: str, lim
     inputs : mapping
         ``corpus_sha256`` and per-file input hashes.
     created_at : str, optional
-        ISO time; now (UTC) by default.
+        ISO time; by default :func:`source_date` (so that a rebuild is byte-identical).
     git : mapping, optional
         ``{"commit": ..., "dirty": ...}``; read from the working tree by default.
 
@@ -87,10 +93,11 @@ def write_package(directory: Path, parts: Parts, *, name: str, version: str, lim
     files = sorted([p.name for p in parts.files] + ["grids.parquet", "samples_summary.parquet", "MODEL_CARD.md"])
     manifest = {
         "format": PACKAGE_FORMAT, "name": name, "version": version,
-        "created_at": created_at or _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+        "created_at": created_at if created_at is not None else source_date(git),
         "sign_convention": jc.SIGN_CONVENTION,
         "hinge_axes": parts.axes.to_dict(orient="records"),
         "limits_config": limits, "config": full_config,
+        "content_config": package_content_config(full_config, limits),
         "inputs": dict(inputs), "row_counts": dict(parts.counts),
         "files": {f: file_sha256(directory / f) for f in files},
         "versions": library_versions(),
@@ -99,6 +106,26 @@ def write_package(directory: Path, parts: Parts, *, name: str, version: str, lim
     (directory / "manifest.json").write_text(
         json.dumps(to_jsonable(manifest), indent=2, sort_keys=True) + "\n", encoding="utf-8")
     return manifest
+
+
+def source_date(git: Mapping[str, Any] | None = None) -> str | None:
+    """The package's date: ``SOURCE_DATE_EPOCH`` (reproducible-builds convention) when set, else
+    the commit time of the checkout that ran the workflow (``git["commit_time"]``), else None.
+
+    Never the wall-clock time: two builds of the same inputs give the same bytes.
+    """
+    epoch = os.environ.get("SOURCE_DATE_EPOCH")
+    if epoch:
+        try:
+            return _dt.datetime.fromtimestamp(int(epoch), _dt.timezone.utc).isoformat(timespec="seconds")
+        except ValueError:
+            raise PackageError(f"SOURCE_DATE_EPOCH={epoch!r} is not an integer number of seconds") from None
+    return (git or {}).get("commit_time")
+
+
+def package_content_config(full_config: Mapping[str, Any], limits: Mapping[str, Any]) -> dict[str, Any]:
+    """The manifest's ``content_config``: the config that determines the package's content."""
+    return content_config(full_config, {k: v for k, v in limits.items() if k != "models_dir"})
 
 
 def package_identity(manifest: Mapping[str, Any]) -> dict[str, Any]:
@@ -164,6 +191,7 @@ def publish_directory(staging: Path, destination: Path) -> str:
     new_manifest = verify_package(staging)
     try:
         os.rename(staging, destination)  # atomic; fails if destination exists and is not empty
+        make_read_only(destination)
         return "published"
     except OSError:
         if not destination.exists():
@@ -182,29 +210,60 @@ def publish_directory(staging: Path, destination: Path) -> str:
         shutil.rmtree(staging, ignore_errors=True)
 
 
-def package_name_version(limits: dict[str, Any], full_config: Mapping[str, Any]) -> tuple[str, str]:
-    """The package name and version (limits config, else ``model``), checked; stored into ``limits``."""
-    model = full_config.get("model", {}) or {}
-    name = limits["package_name"] or model.get("name")
-    version = limits["package_version"] or model.get("version")
-    if name is None or version is None:
-        raise PackageError("package name/version missing: set limits.package_name and "
-                           "limits.package_version, or model.name and model.version")
-    name, version = str(name), str(version)
+@dataclass
+class PackageTarget:
+    """Where and what a publication is: resolved configs, name, version, input hashes, folder."""
+
+    limits: dict[str, Any]
+    full_config: dict[str, Any]
+    name: str
+    version: str
+    inputs: dict[str, Any]
+    destination: Path
+
+    def identity(self) -> dict[str, Any]:
+        """The manifest fields known before any network is trained (see :func:`prepare_publish`)."""
+        return {"format": PACKAGE_FORMAT, "name": self.name, "version": self.version, "inputs": self.inputs,
+                "content_config": package_content_config(self.full_config, self.limits)}
+
+
+def package_settings(limits_config: Mapping[str, Any] | None, full_config: Mapping[str, Any],
+                     ) -> tuple[dict[str, Any], dict[str, Any], str, str]:
+    """The resolved limits config and completed full config, and the package name and version
+    (limits config, else ``model``; written into the limits config). Raises :class:`PackageError`
+    for a bad name."""
+    limits = resolve_limits_config(limits_config)
+    full_config = complete_config(full_config)
+    name = str(limits["package_name"] or full_config["model"]["name"])
+    version = str(limits["package_version"] or full_config["model"]["version"])
     if not name or "/" in name or not version or "/" in version or version.startswith("."):
         raise PackageError(f"bad package name/version {name!r}/{version!r}")
     limits["package_name"], limits["package_version"] = name, version
-    return name, version
+    return limits, full_config, name, version
+
+
+def package_target(limits_config: Mapping[str, Any] | None, full_config: Mapping[str, Any],
+                   corpus_manifests: Sequence[pd.DataFrame] = (), input_files: Iterable[Path] = (),
+                   models_root: Path | None = None) -> PackageTarget:
+    """:func:`package_settings`, the destination folder and the input hashes."""
+    limits, full_config, name, version = package_settings(limits_config, full_config)
+    inputs = {"corpus_sha256": corpus_content_hash(corpus_manifests),
+              "samples_files": sorted(file_sha256(Path(p)) for p in input_files)}
+    if models_root is None:
+        models_root = limits["models_dir"] or Path(full_config["results"]) / "models"
+    return PackageTarget(limits, full_config, name, version, inputs, Path(models_root) / name / version)
 
 
 def publish_parts(part_dirs: Sequence[Path], corpus_manifests: Sequence[pd.DataFrame],
                   limits_config: Mapping[str, Any] | None, full_config: Mapping[str, Any], *,
                   models_root: Path | None = None, input_files: Iterable[Path] = (),
-                  created_at: str | None = None, git: Mapping[str, Any] | None = None) -> dict[str, Any]:
+                  created_at: str | None = None, git: Mapping[str, Any] | None = None,
+                  target: PackageTarget | None = None) -> dict[str, Any]:
     """Assemble parts (in joint-config order) into a package and publish it atomically.
 
     Parameters as for :func:`build_and_publish`, with ``part_dirs`` the parts of every
-    modelled joint (:mod:`torquelimits.package.parts`) instead of the samples.
+    modelled joint (:mod:`torquelimits.package.parts`) instead of the samples; ``target``
+    (:func:`package_target`) replaces the config, manifest and input arguments when given.
 
     Returns
     -------
@@ -212,26 +271,20 @@ def publish_parts(part_dirs: Sequence[Path], corpus_manifests: Sequence[pd.DataF
         Receipt: ``name``, ``version``, ``path``, ``status``, ``manifest_sha256``,
         ``corpus_sha256``.
     """
-    limits = resolve_limits_config(limits_config)
-    name, version = package_name_version(limits, full_config)
-    parts = read_parts(part_dirs)
-    inputs = {"corpus_sha256": corpus_content_hash(corpus_manifests),
-              "samples_files": sorted(file_sha256(Path(p)) for p in input_files)}
-    if models_root is None:
-        models_root = limits["models_dir"] or Path(full_config.get("results", "results")) / "models"
-    destination = Path(models_root) / name / version
-    destination.parent.mkdir(parents=True, exist_ok=True)
-    staging = Path(tempfile.mkdtemp(prefix=f".{version}.staging-", dir=destination.parent))
+    if target is None:
+        target = package_target(limits_config, full_config, corpus_manifests, input_files, models_root)
+    staging = prepare_publish(target.destination, target.identity())
     try:
-        write_package(staging, parts, name=name, version=version, limits=limits, full_config=full_config,
-                      inputs=inputs, created_at=created_at, git=git)
-        status = publish_directory(staging, destination)
+        write_package(staging, read_parts(part_dirs), name=target.name, version=target.version,
+                      limits=target.limits, full_config=target.full_config, inputs=target.inputs,
+                      created_at=created_at, git=git)
+        status = publish_directory(staging, target.destination)
     finally:
         shutil.rmtree(staging, ignore_errors=True)
-    verify_package(destination)
-    return {"name": name, "version": version, "path": str(destination), "status": status,
-            "manifest_sha256": file_sha256(destination / "manifest.json"),
-            "corpus_sha256": inputs["corpus_sha256"]}
+    verify_package(target.destination)
+    return {"name": target.name, "version": target.version, "path": str(target.destination), "status": status,
+            "manifest_sha256": file_sha256(target.destination / "manifest.json"),
+            "corpus_sha256": target.inputs["corpus_sha256"]}
 
 
 def build_and_publish(samples: pd.DataFrame, corpus_manifests: Sequence[pd.DataFrame],
@@ -242,8 +295,8 @@ def build_and_publish(samples: pd.DataFrame, corpus_manifests: Sequence[pd.DataF
     """Whole issue-5 stage in memory: samples -> coordinates -> grids -> networks -> package.
 
     The workflow runs the same steps one model joint per job from the samples files
-    (:mod:`torquelimits.limits.stream`, ``workflow/rules/limits.smk``); this function is
-    for samples already in memory (and is the reference the streamed path is checked against).
+    (:mod:`torquelimits.limits.stream`, ``workflow/rules/limits.smk``) and gives the same
+    package; this function is for samples already in memory.
 
     Parameters
     ----------
@@ -254,8 +307,8 @@ def build_and_publish(samples: pd.DataFrame, corpus_manifests: Sequence[pd.DataF
     limits_config : mapping or None
         ``limits`` config section (merged over the defaults).
     full_config : mapping
-        Whole pipeline config, stored in the manifest; its ``model.name`` and
-        ``model.version`` name the package unless the limits config does.
+        Whole pipeline config (completed from the schema and stored in the manifest); its
+        ``model.name`` and ``model.version`` name the package unless the limits config does.
     models_root : Path, optional
         Overrides ``limits.models_dir`` (default ``<config results>/models``).
     input_files : iterable of Path
@@ -268,18 +321,20 @@ def build_and_publish(samples: pd.DataFrame, corpus_manifests: Sequence[pd.DataF
     dict
         Receipt (see :func:`publish_parts`).
     """
-    limits = resolve_limits_config(limits_config)
-    name, version = package_name_version(limits, full_config)
+    target = package_target(limits_config, full_config, corpus_manifests, input_files, models_root)
+    limits = target.limits
+    # Everything that can fail without the networks is checked before training them.
+    shutil.rmtree(prepare_publish(target.destination, target.identity()), ignore_errors=True)
     coords, axes, counts = jc.joint_coordinate_table(
         samples, limits["joints"], limits["qp_status_used"], limits["pool_mirrored_sides"])
-    fitted = fit_limit_models(coords, limits, version, name, axes)
+    fitted = fit_limit_models(coords, limits, target.version, target.name, axes)
     runs = pd.concat([frame_runs(str(corpus), *_clip_codes(rows)) for corpus, rows
                       in coords.groupby(coords["corpus"].astype(str), sort=True)], ignore_index=True)
     with tempfile.TemporaryDirectory(prefix="torquelimits-part-") as tmp:
         part = Path(tmp) / "all_joints"
         write_part(part, fitted, coords, axes, counts, runs, limits["plots"])
-        return publish_parts([part], corpus_manifests, limits, full_config, models_root=models_root,
-                             input_files=input_files, created_at=created_at, git=git)
+        return publish_parts([part], corpus_manifests, limits, target.full_config, created_at=created_at,
+                             git=git, target=target)
 
 
 def _clip_codes(rows: pd.DataFrame) -> tuple[list[str], list[str], Any, Any]:
@@ -287,3 +342,77 @@ def _clip_codes(rows: pd.DataFrame) -> tuple[list[str], list[str], Any, Any]:
     codes, clips = pd.factorize(rows["clip"].astype(str))
     _, first = np.unique(codes, return_index=True)  # codes number clips by first appearance
     return list(clips), list(rows["subject"].astype(str).to_numpy()[first]), codes, rows["frame"].to_numpy()
+
+
+def remove_stale_staging(folder: Path) -> list[Path]:
+    """Remove the staging folders of publications whose process is gone (a killed run).
+
+    Staging folders are named ``.<version>.staging-<pid>-<random>``; one whose process no
+    longer exists on this machine is stale. Returns the folders removed.
+    """
+    removed = []
+    for path in Path(folder).glob(".*.staging-*"):
+        match = re.search(r"\.staging-(\d+)-", path.name)
+        if match and _process_alive(int(match.group(1))):
+            continue
+        shutil.rmtree(path, ignore_errors=True)
+        removed.append(path)
+    return removed
+
+
+def _process_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # exists, owned by someone else
+        return True
+    return True
+
+
+def prepare_publish(destination: Path, identity: Mapping[str, Any]) -> Path:
+    """Check that a package can be published at ``destination``; return an empty staging folder.
+
+    Checks, before any network is trained: the folder can be created and written (by
+    creating the staging folder in it), and an existing version does not differ from
+    ``identity`` (the manifest fields known before training). Stale staging folders of
+    killed runs are removed.
+
+    Parameters
+    ----------
+    destination : ``<models_dir>/<name>/<version>``
+    identity : manifest fields known before training (format, name, version, limits_config,
+        config, inputs)
+
+    Raises
+    ------
+    PackageError
+        The folder cannot be created or written.
+    PackageVersionConflict
+        The version exists and differs in one of the ``identity`` fields.
+    """
+    destination = Path(destination)
+    if destination.exists():
+        old = package_identity(verify_package(destination))
+        new = package_identity(json.loads(json.dumps(to_jsonable(dict(identity)))))
+        changed = sorted(k for k in new if old.get(k) != new[k])
+        if changed:
+            raise PackageVersionConflict(
+                f"{destination} exists with different content (fields {changed}); publish under a new "
+                "version (model.version) or remove that folder")
+    try:
+        destination.parent.mkdir(parents=True, exist_ok=True)
+        remove_stale_staging(destination.parent)
+        return Path(tempfile.mkdtemp(prefix=f".{destination.name}.staging-{os.getpid()}-", dir=destination.parent))
+    except OSError as exc:
+        raise PackageError(f"cannot publish to {destination}: {exc.strerror or exc} "
+                           f"({exc.filename or destination.parent}); choose a writable limits.models_dir "
+                           "or results folder") from None
+
+
+def make_read_only(directory: Path) -> None:
+    """A published package: folder world-readable (0755), files read-only for all (0444)."""
+    for path in Path(directory).iterdir():
+        if path.is_file():
+            path.chmod(0o444)
+    Path(directory).chmod(0o755)

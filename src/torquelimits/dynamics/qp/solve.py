@@ -23,17 +23,19 @@ from typing import Any, Mapping
 import numpy as np
 from numpy.typing import NDArray
 
+from torquelimits.core.config import config_section
 from torquelimits.dynamics.contacts import PyramidBasis, contact_jacobian, pyramid_basis
 from torquelimits.dynamics.qp.certificate import certify_solution
 from torquelimits.dynamics.qp.problem import (ContactQPError, mapped_qp_function, quiet_solver, resolve_formulation,
                                               resolve_solver_options)
 from torquelimits.dynamics.qp.reduced import expand_reduced
 
-QP_STATUSES: tuple[str, ...] = ("ok", "no_contact", "failed", "infeasible")
-DEFAULT_EPS: float = 1e-4
-#: Certified bound (N) on the error of a frame's stacked contact forces for status 'ok'.
-DEFAULT_FORCE_TOL: float = 0.1
-DEFAULT_INFEASIBLE_RTOL: float = 0.1
+#: The statuses a frame can get: solved and certified; no active contact; solved, but the contacts
+#: leave more than ``infeasible_rtol`` of the root wrench unexplained; not certified.
+STATUS_OK, STATUS_NO_CONTACT, STATUS_INFEASIBLE, STATUS_FAILED = "ok", "no_contact", "infeasible", "failed"
+QP_STATUSES: tuple[str, ...] = (STATUS_OK, STATUS_NO_CONTACT, STATUS_INFEASIBLE, STATUS_FAILED)
+#: Keyword defaults: the config schema's ``contacts`` and ``qp`` sections.
+_CONTACTS, _QP = config_section("contacts"), config_section("qp")
 _STATUS_DTYPE = "<U10"
 
 
@@ -190,15 +192,15 @@ def solve_contact_forces(
     contact_points: NDArray[np.float64],
     root_position: NDArray[np.float64],
     active: NDArray[np.bool_],
-    mu: float = 1.0,
-    sides: int = 4,
-    eps: float = DEFAULT_EPS,
-    solver: str = "daqp",
-    solver_options: Mapping[str, Any] | None = None,
-    batch: int = 1024,
+    mu: float = _CONTACTS["mu"],
+    sides: int = _CONTACTS["sides"],
+    eps: float = _QP["eps"],
+    solver: str = _QP["solver"],
+    solver_options: Mapping[str, Any] | None = _QP["solver_options"],
+    batch: int = _QP["batch"],
     threads: int = 2,
-    force_tol: float = DEFAULT_FORCE_TOL,
-    infeasible_rtol: float = DEFAULT_INFEASIBLE_RTOL,
+    force_tol: float = _QP["force_tol"],
+    infeasible_rtol: float = _QP["infeasible_rtol"],
     formulation: str = "auto",
 ) -> ContactSolution:
     """Friction-pyramid contact forces that best supply each frame's root wrench.
@@ -220,29 +222,25 @@ def solve_contact_forces(
         World position (m) of the root joint origin.
     active : ndarray of bool, shape (T, C)
         Contact flags (e.g. :func:`contacts.detect_contacts`).
-    mu : float, default 1.0
+    mu : float, default config ``contacts.mu``
         Friction coefficient.
-    sides : int, default 4
+    sides : int, default config ``contacts.sides``
         Pyramid sides.
-    eps : float, default 1e-4
+    eps : float, default config ``qp.eps``
         Regularisation weight (docs/decisions.md), > 0.
-    solver : str, default 'daqp'
+    solver : str, default config ``qp.solver``
         CasADi conic plugin.
     solver_options : mapping or None
         ``ca.conic`` options; None uses :data:`DEFAULT_SOLVER_OPTIONS` for the solver.
         ``error_on_fail`` is always set to False (failures are caught by the certificate).
-    batch : int, default 1024
+    batch : int, default config ``qp.batch``
         Frames per mapped call (upper bound; small groups use a smaller map).
     threads : int, default 2
         Threads of the mapped evaluation.
-    force_tol : float, default 0.1
-        Largest certified force error bound (N) accepted as solved: about 1e-4 of a body
-        weight, negligible against mocap force errors, yet it rejects the 1-400 N errors that
-        loosely converged solvers (OSQP at its defaults) return while reporting success. The
-        bound comes from a duality gap, which rounding alone keeps near 1e-13 ||W||^2: on the
-        demo squat (8 contacts, 785 N) daqp's exact solutions got bounds of 0.01-0.025 N, so
-        the first default of 0.01 N rejected correct frames.
-    infeasible_rtol : float, default 0.1
+    force_tol : float, default config ``qp.force_tol``
+        Largest certified force error bound (N) accepted as solved (why 0.1 N:
+        ``docs/decisions.md``).
+    infeasible_rtol : float, default config ``qp.infeasible_rtol``
         Relative unexplained wrench above which a solved frame is ``'infeasible'``.
     formulation : {'auto', 'general', 'reduced'}, default 'auto'
         QP solved: 'auto' is 'reduced' for 4-sided pyramids; both have the same solution.
@@ -282,7 +280,7 @@ def solve_contact_forces(
 
     forces = np.zeros((n_frames, n_candidates, 3))
     lam_out = np.zeros((n_frames, n_candidates, n_coeffs))
-    status = np.full(n_frames, "no_contact", dtype=_STATUS_DTYPE)
+    status = np.full(n_frames, STATUS_NO_CONTACT, dtype=_STATUS_DTYPE)
     residual = wrench.copy()
     objective = np.einsum("ti,ti->t", wrench, wrench)
     force_error_bound = np.zeros(n_frames)
@@ -307,7 +305,7 @@ def solve_contact_forces(
         )
         misfit = np.linalg.norm(cert["residual"], axis=1)
         unexplained = misfit > infeasible_rtol * np.linalg.norm(wrench[frames], axis=1)
-        group_status = np.where(solved, np.where(unexplained, "infeasible", "ok"), "failed")
+        group_status = np.where(solved, np.where(unexplained, STATUS_INFEASIBLE, STATUS_OK), STATUS_FAILED)
 
         coeffs = cert["lam"].reshape(frames.size, int(n_contacts), n_coeffs)
         coeffs[~solved] = np.nan

@@ -1,5 +1,5 @@
 # Snakemake profile for a SLURM cluster (snakemake-executor-plugin-slurm, pinned in
-# requirements.lock). Use:  snakemake --workflow-profile workflow/profiles/slurm
+# requirements.lock). Use:  snakemake --workflow-profile profiles/slurm
 # Set your account/partition below or with --default-resources slurm_account=... slurm_partition=...
 # README "Running on a cluster" explains shared and remote storage.
 executor: slurm
