@@ -41,8 +41,8 @@ import yaml
 REPO = Path(__file__).resolve().parents[1]
 print = partial(print, flush=True)  # noqa: A001 - progress lines appear as they are printed
 SNAKEMAKE = [sys.executable, "-m", "snakemake", "--snakefile", str(REPO / "Snakefile")]
-STAGES = {"manifest": "manifest", "body_model": "body", "dynamics": "dynamics", "clip_summary": "clip summary",
-          "limits_joint": "limits (per joint)", "limits": "package"}
+STAGES = {"ingest": "ingest (per shard)", "manifest": "manifest", "body_model": "body", "dynamics": "dynamics",
+          "clip_summary": "clip summary", "limits_joint": "limits (per joint)", "limits": "package"}
 
 
 def make_subjects(n: int) -> list[tuple[str, float, float, str]]:
@@ -111,8 +111,8 @@ def job_benchmarks(results: Path) -> pd.DataFrame:
         with open(path) as f:
             record = next(csv.DictReader(f, delimiter="\t"))
         name = path.relative_to(results / "benchmarks").as_posix()
-        rule = ("dynamics" if "/dynamics_shard" in name else "limits_joint" if name.startswith("limits/")
-                else Path(name).stem)
+        rule = ("dynamics" if "/dynamics_shard" in name else "ingest" if "/ingest_shard" in name
+                else "limits_joint" if name.startswith("limits/") else Path(name).stem)
         rss = float(record["max_rss"]) if record["max_rss"] not in ("", "NA", "-") else np.nan
         rows.append({"rule": rule, "job": name, "s": float(record["s"]), "max_rss_mb": rss,
                      "cpu_s": float(record.get("cpu_time") or "nan"), "end": path.stat().st_mtime})

@@ -10,7 +10,8 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
-from torquelimits.dynamics import shard
+from torquelimits.core.tables import SAMPLES
+from torquelimits.dynamics import samples as samples_module
 from torquelimits.limits import coordinates as jc
 from torquelimits.limits.fit import fit_limit_models, resolve_limits_config
 from torquelimits.limits.stream import frame_runs, merge_frame_runs, read_joint_rows, stream_joint_coordinates
@@ -47,7 +48,7 @@ def _clip_table(corpus: str, clip: str, subject: str, n: int, rng: np.random.Gen
     columns |= {"n_contacts": np.ones(len(frame), np.int16), "grf_x": zeros, "grf_y": zeros, "grf_z": zeros,
                 "residual_force": zeros, "residual_moment": zeros,
                 "qp_status": strings(["ok", "infeasible"], np.repeat(status, len(joints)))}
-    return pa.table(columns, schema=shard.SAMPLE_SCHEMA)
+    return pa.table(columns, schema=SAMPLES)
 
 
 @pytest.fixture(scope="module")
@@ -56,19 +57,19 @@ def corpora(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("stream")
     rng = np.random.default_rng(3)
     files: dict[str, list[str]] = {}
-    old = shard.ROW_GROUP_ROWS
-    shard.ROW_GROUP_ROWS = 3000  # several row groups per joint
+    old = samples_module.ROW_GROUP_ROWS
+    samples_module.ROW_GROUP_ROWS = 3000  # several row groups per joint
     try:
         for corpus in ("cmu", "sfu"):
             for s in range(2):
                 path = tmp / f"{corpus}_shard{s}.parquet"
-                writer = shard.SamplesWriter(str(path))
+                writer = samples_module.SamplesWriter(path)
                 for c in range(3):
                     writer.add(_clip_table(corpus, f"{corpus}_{s}_{c}", f"s{c % 2}", 700 + 50 * c, rng))
                 writer.close()
                 files.setdefault(corpus, []).append(str(path))
     finally:
-        shard.ROW_GROUP_ROWS = old
+        samples_module.ROW_GROUP_ROWS = old
     return tmp, files
 
 
