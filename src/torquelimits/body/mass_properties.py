@@ -13,6 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 import trimesh
 
+from torquelimits.core.config import config_section
+
 
 class MeshError(ValueError):
     """A mesh or mesh part that cannot give mass properties; the message names it."""
@@ -202,7 +204,8 @@ def interior_voxels(vertices: np.ndarray, faces: np.ndarray, pitch: float, name:
 
 
 def voxel_mass_properties(vertices: np.ndarray, faces: np.ndarray, vertex_labels: np.ndarray,
-                          n_labels: int, density: float, pitch: float = 0.004, name: str = "mesh"
+                          n_labels: int, density: float, pitch: float = config_section("body")["voxel_size"],
+                          name: str = "mesh"
                           ) -> tuple[list[MassProperties], float, int]:
     """Mass properties of the parts of a closed solid, partitioned through its interior.
 

@@ -234,7 +234,7 @@ class PyramidBasis(NamedTuple):
     mu: float
 
 
-def pyramid_basis(mu: float = 1.0, sides: int = 4) -> PyramidBasis:
+def pyramid_basis(mu: float = _CONTACTS["mu"], sides: int = _CONTACTS["sides"]) -> PyramidBasis:
     """Friction pyramid basis ``B = [n, d_1, ..., d_sides]`` for a ground with normal +Z.
 
     ``d_i = (cos(2 pi (i-1) / sides), sin(2 pi (i-1) / sides), 0)``; for ``sides = 4``
