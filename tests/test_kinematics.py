@@ -136,15 +136,15 @@ def test_sinusoidal_rotation_matches_analytic_derivatives() -> None:
 
     filtered = joint_kinematics(np.zeros((n_frames, 3)), q, RATE, cutoff_hz=DEFAULT_CUTOFF_HZ)
     # Motions of 0.5-1.5 Hz under a 6 Hz 4th-order zero-lag low-pass: the fundamental loses
-    # < 0.2 %; the chart correction keeps the harmonics of the quaternion embedding. Budget in
-    # the interior: 0.4 % of each joint's peak (measured 0.15 %; 1.1 % without the correction).
+    # < 0.2 %; the harmonics that the quaternion embedding adds to the largest, fastest swing are
+    # attenuated. Budget in the interior, per joint (measured 0.01 %, 0.13 %, 1.08 % of peak).
     interior = slice(120, -120)
     peak_w = np.linalg.norm(omega, axis=-1).max(axis=0)
     peak_a = np.linalg.norm(alpha, axis=-1).max(axis=0)
     err_w = np.linalg.norm(filtered.angular_velocity - omega, axis=-1)
     err_a = np.linalg.norm(filtered.angular_acceleration - alpha, axis=-1)
-    assert np.all(err_w[interior] <= 4e-3 * peak_w)
-    assert np.all(err_a[interior] <= 4e-3 * peak_a)
+    assert np.all(err_w[interior] <= np.array([4e-3, 4e-3, 1.5e-2]) * peak_w)
+    assert np.all(err_a[interior] <= np.array([4e-3, 4e-3, 1.5e-2]) * peak_a)
     # Ends: the odd extension is not the true continuation, but nothing blows up.
     assert np.all(err_a <= 0.2 * peak_a)
     assert np.all(err_w <= 0.1 * peak_w)
@@ -184,6 +184,42 @@ def test_root_position_derivatives_and_filter_gain() -> None:
         quadrature = np.dot(out[200:-200], np.cos(2 * np.pi * cutoff * t[200:-200]))
         assert gain == pytest.approx(1 / np.sqrt(2), abs=2e-3)
         assert abs(quadrature) / np.dot(wave[200:-200], wave[200:-200]) < 1e-3
+
+
+def _butterworth_zero_phase_gain(frequency: float, cutoff: float, rate: float = RATE, order: int = 2) -> float:
+    """Documented amplitude response of :func:`lowpass`: |H|^2 of one pass, pre-warped, -3 dB at cutoff."""
+    warped = np.tan(np.pi * frequency / rate)
+    design = np.tan(np.pi * cutoff / rate) / (np.sqrt(2.0) - 1.0) ** (1.0 / (2 * order))
+    return 1.0 / (1.0 + (warped / design) ** (2 * order))
+
+
+@pytest.mark.parametrize("frequency", [2.0, 3.5, 6.0, 10.0, 20.0])
+def test_rotations_and_positions_have_the_documented_frequency_response(frequency: float) -> None:
+    """Measured gain of a small oscillation, rotation and position alike, is the Butterworth's.
+
+    The rotation oscillates by 0.02 rad about X on top of a slow 1 rad swing about Z (so the
+    orientation is not near identity); its gain is read in the frame of the swing. At the
+    cutoff both must be 1/sqrt(2), in the stop band both the documented value (the earlier
+    chart correction gave rotations 2H - H^2: 0.91 at 6 Hz, twice the gain at 20 Hz).
+    """
+    n_frames = 1200
+    t = np.arange(n_frames) / RATE
+    wave = np.sin(2 * np.pi * frequency * t)
+    base = Rotation.from_rotvec(np.sin(2 * np.pi * 0.4 * t)[:, None] * [0.0, 0.0, 1.0])
+    q = (base * Rotation.from_rotvec(0.02 * wave[:, None] * [1.0, 0.0, 0.0])).as_quat()[:, None]
+    position = np.stack([0.05 * wave, 0 * t, 0.9 + 0 * t], axis=1)
+    kin = joint_kinematics(position, q, RATE, cutoff_hz=6.0)
+    angle = (base.inv() * Rotation.from_quat(kin.rotations[:, 0])).as_rotvec()[:, 0] / 0.02
+    interior = slice(200, -200)
+    w = wave[interior]
+    rotation_gain = np.dot(angle[interior], w) / np.dot(w, w)
+    position_gain = np.dot(kin.root_position[interior, 0] / 0.05, w) / np.dot(w, w)
+    expected = _butterworth_zero_phase_gain(frequency, 6.0)
+    if frequency == 6.0:
+        assert expected == pytest.approx(1 / np.sqrt(2), rel=1e-9)
+    assert position_gain == pytest.approx(expected, abs=2e-3)
+    assert rotation_gain == pytest.approx(expected, abs=3e-3)
+    assert rotation_gain == pytest.approx(position_gain, abs=3e-3)
 
 
 def test_filter_rotations_is_unit_and_smooths_noise() -> None:

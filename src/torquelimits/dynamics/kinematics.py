@@ -1,7 +1,6 @@
 """Filtered joint kinematics: zero-phase low-pass, then central differences on SO(3).
 
-Everything here is vectorised over frames and joints; the only Python-level loop is over the
-chart corrections of the rotation filter (one by default). Internally quaternions are held
+Everything here is vectorised over frames and joints, without Python-level loops. Internally quaternions are held
 component-first with time last, ``(4, J, T)``, so every elementwise step is a contiguous sweep.
 
 Decisions (the spec leaves them open):
@@ -13,10 +12,9 @@ Decisions (the spec leaves them open):
   smooth rotations; it has no chart singularity (unlike filtering Euler angles or rotation
   vectors at 180 degrees), and because every component sees the same real, zero-phase gain, a
   rotation at constant angular velocity about a fixed axis (components are sinusoids of one
-  frequency) comes back exactly after renormalisation, away from the clip ends. One further
-  low-pass of the residual in the exponential chart around that result removes the attenuation
-  of the harmonics that the (nonlinear) quaternion embedding adds to large, fast swings (see
-  :func:`filter_rotations`); the residual is small, so the chart is far from its singularity.
+  frequency) comes back exactly after renormalisation, away from the clip ends, and small
+  motions about any orientation see exactly the Butterworth response of the root position
+  (rotations and translations are smoothed alike; :func:`filter_rotations`).
 * **Filter.** A 2nd-order Butterworth run forwards and backwards (``sosfiltfilt``), i.e. the
   4th-order zero-lag filter of the biomechanics literature (Winter, *Biomechanics and Motor
   Control of Human Movement*, 4th ed., 2009, ch. 3). The design cutoff is corrected for the
@@ -53,8 +51,6 @@ from torquelimits.core.rotations import conjugate_cf, exp_cf, log_cf, multiply_c
 DEFAULT_CUTOFF_HZ = 6.0
 #: Order of the Butterworth filter for one pass (the zero-phase filter has twice this order).
 DEFAULT_FILTER_ORDER = 2
-#: Low-pass passes in the exponential chart after the component filter (see filter_rotations).
-DEFAULT_CHART_CORRECTIONS = 1
 #: Tolerated deviation of an input quaternion's norm from 1 before it is an error.
 UNIT_NORM_TOLERANCE = 1e-3
 
@@ -192,50 +188,38 @@ def lowpass(
     return signal.sosfiltfilt(sos, x, axis=axis, padtype="odd", padlen=padlen)
 
 
-def _filter_rotations_last(
-    q: np.ndarray, frame_rate: float, cutoff_hz: float, order: int, chart_corrections: int
-) -> np.ndarray:
+def _filter_rotations_last(q: np.ndarray, frame_rate: float, cutoff_hz: float, order: int) -> np.ndarray:
     """:func:`filter_rotations` on a component-first, time-last (4, ..., T) array."""
-    target = sign_continuous_cf(q)
-    smooth = lowpass(target, frame_rate, cutoff_hz, order, axis=-1)
-    smooth /= np.sqrt(np.einsum("c...,c...->...", smooth, smooth))
-    for _ in range(chart_corrections):
-        residual = log_cf(multiply_cf(conjugate_cf(smooth), target))
-        smooth = multiply_cf(smooth, exp_cf(lowpass(residual, frame_rate, cutoff_hz, order, axis=-1)))
-        smooth /= np.sqrt(np.einsum("c...,c...->...", smooth, smooth))
-    return smooth
+    smooth = lowpass(sign_continuous_cf(q), frame_rate, cutoff_hz, order, axis=-1)
+    return smooth / np.sqrt(np.einsum("c...,c...->...", smooth, smooth))
 
 
 def filter_rotations(
-    rotations: np.ndarray,
-    frame_rate: float,
-    cutoff_hz: float,
-    order: int = DEFAULT_FILTER_ORDER,
-    chart_corrections: int = DEFAULT_CHART_CORRECTIONS,
+    rotations: np.ndarray, frame_rate: float, cutoff_hz: float, order: int = DEFAULT_FILTER_ORDER
 ) -> np.ndarray:
-    """Low-pass unit quaternions on the rotation group.
+    """Low-pass unit quaternions on the rotation group: the same Butterworth as positions.
 
-    Sign continuity, filter the 4 components, renormalise; then ``chart_corrections`` times:
-    low-pass the residual rotation vectors ``log(s_t^-1 q_t)`` in the exponential chart around
-    the current result ``s`` and apply them, ``s_t <- s_t exp(filtered residual)``. Why: the
-    quaternion components are nonlinear in the joint angle, so a large fast swing puts harmonics
-    into them that the filter attenuates although the angle itself is in band (1 % of peak
-    angular acceleration for 1.5 rad at 1.5 Hz, 6 Hz cutoff); one correction in the chart, where
-    the residual is small and the map nearly linear, brings that to about 0.1 %.
+    Sign continuity, the zero-phase low-pass of :func:`lowpass` on each of the 4 components,
+    renormalisation. For small motions about any orientation the chordal map is linear to first
+    order, so the response is exactly :func:`lowpass`'s (-3 dB at ``cutoff_hz``; measured in
+    ``tests/test_kinematics.py``); a rotation about a fixed axis at constant rate comes back
+    exactly. A large fast swing puts harmonics into the (nonlinear) components that the filter
+    attenuates: 1.1 % of the peak angular acceleration for 1.5 rad at 1.5 Hz, 0.13 % for 1 rad at
+    1 Hz. (An earlier extra pass in the exponential chart removed that but made the response
+    2H - H², i.e. a different filter; docs/decisions.md.)
 
     Parameters
     ----------
     rotations : (T, ..., 4) float, (x, y, z, w)
     frame_rate, cutoff_hz : float, Hz
-    order : int
-    chart_corrections : int, >= 0
+    order : int, order of one pass
 
     Returns
     -------
     (T, ..., 4) float, unit, sign-continuous in time.
     """
     q = np.moveaxis(np.asarray(rotations, dtype=float), (0, -1), (-1, 0))
-    smooth = _filter_rotations_last(np.ascontiguousarray(q), frame_rate, cutoff_hz, order, chart_corrections)
+    smooth = _filter_rotations_last(np.ascontiguousarray(q), frame_rate, cutoff_hz, order)
     return np.ascontiguousarray(np.moveaxis(smooth, (0, -1), (-1, 0)))
 
 
@@ -344,7 +328,6 @@ def joint_kinematics(
     frame_rate: float,
     cutoff_hz: float | None = DEFAULT_CUTOFF_HZ,
     filter_order: int = DEFAULT_FILTER_ORDER,
-    chart_corrections: int = DEFAULT_CHART_CORRECTIONS,
 ) -> Kinematics:
     """Low-pass a clip and differentiate it: root linear and every segment's angular motion.
 
@@ -359,8 +342,6 @@ def joint_kinematics(
         module docstring for why); None differentiates the raw data.
     filter_order : int
         Order of one filter pass (the zero-phase filter has twice this order).
-    chart_corrections : int
-        Extra low-pass passes in the exponential chart (see :func:`filter_rotations`).
 
     Returns
     -------
@@ -390,7 +371,7 @@ def joint_kinematics(
         q = sign_continuous_cf(q)
     else:
         position = lowpass(root_position, frame_rate, cutoff_hz, filter_order)
-        q = _filter_rotations_last(q, frame_rate, cutoff_hz, filter_order, chart_corrections)
+        q = _filter_rotations_last(q, frame_rate, cutoff_hz, filter_order)
     velocity, acceleration = position_derivatives(position, frame_rate)
     omega, alpha = _rotation_derivatives_last(q, frame_rate)
     rotations = np.ascontiguousarray(q.transpose(2, 1, 0))

@@ -92,6 +92,8 @@ class ClipDynamics:
     forces : (T, C, 3) N, ground reaction force at each point (world axes)
     status : (T,) str, QP status per frame
     root_residual : (T, 6) N and N·m, root wrench left unexplained (force, moment)
+    root_wrench : (T, 6) N and N·m, root wrench the ground must supply (force, moment about the
+        root joint origin, world axes; RNEA without contacts)
     joint_torques : (T, J, 3) N·m, torque the parent exerts on segment j, segment frame j
     """
 
@@ -104,6 +106,7 @@ class ClipDynamics:
     status: np.ndarray
     root_residual: np.ndarray
     joint_torques: np.ndarray
+    root_wrench: np.ndarray | None = None
 
 
 @contextmanager
@@ -232,7 +235,8 @@ def solve_dynamics(clips: list[ClipContacts], body: BodyModel, settings: Dynamic
         frames = slice(start, start + clip.kinematics.n_frames)
         start = frames.stop
         results.append(ClipDynamics(clip.kinematics, clip.contact_points, segments, clip.active, clip.ground,
-                                    solution.forces[frames], status[frames], residual[frames], torques[frames]))
+                                    solution.forces[frames], status[frames], residual[frames], torques[frames],
+                                    free.root_wrench[frames]))
     return results
 
 
