@@ -53,6 +53,8 @@ qp:
   solver_options: null    # null: the module's defaults for the solver
   force_tol: 0.1          # N: largest certified force error of a frame called "ok"
   infeasible_rtol: 0.1    # a frame whose contacts leave >10 % of the root wrench is "infeasible"
+  split: min_effort       # min_effort: root residual first, then least joint torques | min_norm: the paper's split
+  effort_weight: 3.0e-4   # weight of ||joint torques||^2 against ||root residual||^2 (docs/decisions.md)
 
 # Torque-limit grids, networks and the published package (issue 5).
 limits:

@@ -75,6 +75,8 @@ properties:
       solver_options: {type: [object, "null"], default: null, description: Options passed to the plugin (null = module defaults).}
       force_tol: {type: number, exclusiveMinimum: 0, description: Largest certified force error (N) of a solved frame.}
       infeasible_rtol: {type: number, minimum: 0, description: Unexplained share of the root wrench above which a frame is infeasible.}
+      split: {enum: [min_effort, min_norm], default: min_effort, description: "Double-support split: min_norm = the paper's eps||lambda||^2 only; min_effort adds the weighted ||joint torques||^2 (docs/decisions.md)."}
+      effort_weight: {type: number, exclusiveMinimum: 0, default: 3.0e-4, description: "Weight of ||joint torques||^2 ((N m)^2) against ||root residual||^2 in the min_effort split."}
   limits:
     type: object
     additionalProperties: false

@@ -33,12 +33,19 @@ from torquelimits.dynamics.contacts import (DEFAULT_GROUND_PERCENTILE, DEFAULT_H
 from torquelimits.core.rotations import quaternion_log
 from torquelimits.dynamics.kinematics import DEFAULT_CUTOFF_HZ, DEFAULT_FILTER_ORDER, Kinematics, joint_kinematics
 from torquelimits.core.motion import Motion, MotionError, forward_kinematics
+from torquelimits.dynamics.qp.effort import effort_jacobian, effort_joints
 from torquelimits.dynamics.rnea import external_generalized_forces, rnea
 
 #: Frames of one subject that RNEA and the QP take at once: large enough that per-call
 #: overheads vanish (720-frame clips one by one ran the stage at 60 % of the speed of
 #: 2880-frame clips), small enough to bound memory (benchmarks/bench_dynamics.py prints it).
 BATCH_FRAMES = 16384
+#: Double-support splits (config ``qp.split``): the paper's minimum-norm problem, or the
+#: minimum-effort one (root residual first, then the joint torques; docs/decisions.md).
+SPLITS = ("min_norm", "min_effort")
+DEFAULT_SPLIT = "min_effort"
+#: Weight of ||joint torques||^2 (N·m)^2 against ||root residual||^2 (N, N·m)^2 (docs/decisions.md).
+DEFAULT_EFFORT_WEIGHT = 3e-4
 #: Feet the stage requires: a clip whose skeleton has none of them cannot stand on the ground.
 FOOT_SEGMENTS = ("LeftFoot", "RightFoot", "LeftToeBase", "RightToeBase")
 
@@ -62,6 +69,14 @@ class DynamicsSettings:
     threads: int = 2
     force_tol: float = DEFAULT_FORCE_TOL
     infeasible_rtol: float = DEFAULT_INFEASIBLE_RTOL
+    split: str = DEFAULT_SPLIT
+    effort_weight: float = DEFAULT_EFFORT_WEIGHT
+
+    def __post_init__(self) -> None:
+        if self.split not in SPLITS:
+            raise ValueError(f"qp.split must be one of {SPLITS}, got {self.split!r}")
+        if not (np.isfinite(self.effort_weight) and self.effort_weight > 0.0):
+            raise ValueError(f"qp.effort_weight must be finite and > 0, got {self.effort_weight}")
 
     @classmethod
     def from_config(cls, config: dict[str, Any]) -> "DynamicsSettings":
@@ -75,7 +90,9 @@ class DynamicsSettings:
                    solver=q.get("solver", defaults.solver), solver_options=dict(q.get("solver_options") or {}),
                    batch=q.get("batch", defaults.batch), threads=q.get("threads", defaults.threads),
                    force_tol=q.get("force_tol", defaults.force_tol),
-                   infeasible_rtol=q.get("infeasible_rtol", defaults.infeasible_rtol))
+                   infeasible_rtol=q.get("infeasible_rtol", defaults.infeasible_rtol),
+                   split=q.get("split", defaults.split),
+                   effort_weight=q.get("effort_weight", defaults.effort_weight))
 
 
 @dataclass(frozen=True)
@@ -205,11 +222,19 @@ def solve_dynamics(clips: list[ClipContacts], body: BodyModel, settings: Dynamic
         model = (skeleton.parents, skeleton.offsets, body.mass, body.com, body.inertia)
         free = rnea(*model, kin, gravity=(0.0, 0.0, -settings.gravity))
     with _timed(timings, "qp"):
+        effort = {}
+        if settings.split == "min_effort":
+            joints = effort_joints(skeleton.parents, skeleton.offsets, segments[active.any(axis=0)])
+            positions, orientations = forward_kinematics(skeleton, kin.root_position, kin.rotations)
+            scale = np.sqrt(settings.effort_weight)
+            effort = dict(effort_jacobian=scale * effort_jacobian(positions, orientations, skeleton.parents, joints,
+                                                                  points, segments),
+                          effort_torques=scale * free.joint_torques[:, joints].reshape(kin.n_frames, -1))
         solution = solve_contact_forces(free.root_wrench, points, kin.root_position, active, mu=settings.mu,
                                         sides=settings.sides, eps=settings.eps, solver=settings.solver,
                                         solver_options=settings.solver_options or None, batch=settings.batch,
                                         threads=settings.threads, force_tol=settings.force_tol,
-                                        infeasible_rtol=settings.infeasible_rtol)
+                                        infeasible_rtol=settings.infeasible_rtol, **effort)
     with _timed(timings, "rnea"):
         forces = np.where(np.isfinite(solution.forces), solution.forces, 0.0)
         # RNEA is linear in external forces: Q = (M q̈ + C) − Jᵀ f without a second full pass,

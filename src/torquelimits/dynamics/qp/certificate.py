@@ -29,10 +29,11 @@ def certify_solution(
 
     Parameters
     ----------
-    jacobian : ndarray, shape (T, 6, K n)
-        Contact Jacobians of the frames' active contacts.
-    wrench : ndarray, shape (T, 6)
-        Root wrenches W (N, N·m).
+    jacobian : ndarray, shape (T, R, K n)
+        Contact Jacobians of the frames' active contacts (R = 6 root rows, plus any weighted
+        joint-torque rows of the effort split).
+    wrench : ndarray, shape (T, R)
+        Root wrenches W (N, N·m), and the weighted free joint torques of any effort rows.
     lam : ndarray, shape (T, K n)
         Solver primal output (N).
     lam_a, lam_x : ndarray, shapes (T, n) and (T, K n)
@@ -47,14 +48,14 @@ def certify_solution(
     dict
         ``lam`` (T, K n) projected feasible coefficients; ``objective`` (T,) J at them;
         ``unconstrained_objective`` (T,) J_u; ``gap`` (T,) duality gap bound on
-        ``J - J*``; ``force_error_bound`` (T,) N; ``residual`` (T, 6) ``W - G lam``.
+        ``J - J*``; ``force_error_bound`` (T,) N; ``residual`` (T, R) ``W - G lam``.
         Non-finite solver output gives non-finite entries.
 
     Notes
     -----
     Weak duality for ``min 1/2 x^T H x + g^T x`` s.t. ``D x >= 0`` with any ``y >= 0``:
     ``f(x) - f* <= y^T D x + 1/2 r^T H^-1 r``, ``r = H x + g - D^T y``. ``H^-1`` is applied
-    through the 6x6 system ``M = G G^T + eps I`` (push-through identity), so the cost per
+    through the R x R system ``M = G G^T + eps I`` (push-through identity), so the cost per
     frame does not grow with the square of the number of contacts.
     """
     n_frames, _, n_vars = jacobian.shape
@@ -96,7 +97,7 @@ def certify_solution(
     friction_values = coeffs @ basis.friction_row  # (T, n), >= 0 up to rounding
 
     # Batched matmul rather than einsum: same sums, measured several times faster here.
-    g_x = (jacobian @ x[..., None])[..., 0]  # G x, (T, 6)
+    g_x = (jacobian @ x[..., None])[..., 0]  # G x, (T, R)
     residual = wrench - g_x
     # Gradient of 1/2 x^T H x + g^T x, H = 2 (G^T G + eps I), g = -2 G^T W.
     gradient = (-2.0 * (residual[:, None, :] @ jacobian)[:, 0] + 2.0 * eps * x).reshape(
@@ -118,7 +119,7 @@ def certify_solution(
     estimated_friction = np.maximum(np.where(denominator > 0.0, fitted, lowest), 0.0)
     estimated_bounds = np.maximum(gradient - row * estimated_friction[..., None], 0.0)
 
-    gram = jacobian @ jacobian.transpose(0, 2, 1) + eps * np.eye(6)
+    gram = jacobian @ jacobian.transpose(0, 2, 1) + eps * np.eye(jacobian.shape[1])
     candidates = (
         (dual_bounds.reshape(coeffs.shape), dual_friction),
         (estimated_bounds, estimated_friction),
@@ -134,7 +135,7 @@ def certify_solution(
         for y_bounds, y_friction in candidates
     ]
     g_r = [(jacobian @ r[..., None])[..., 0] for r in stationarity]
-    solved = np.linalg.solve(gram, np.stack([wrench, *g_r], axis=-1))  # (T, 6, 3)
+    solved = np.linalg.solve(gram, np.stack([wrench, *g_r], axis=-1))  # (T, R, 3)
     gaps = []
     for index, r in enumerate(stationarity):
         # r^T H^-1 r = (|r|^2 - (G r)^T M^-1 (G r)) / (2 eps), M = G G^T + eps I.

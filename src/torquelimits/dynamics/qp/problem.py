@@ -98,6 +98,7 @@ def mapped_qp_function(
     batch: int,
     threads: int,
     formulation: str = "general",
+    n_rows_w: int = 6,
 ) -> ca.Function:
     """CasADi Function solving ``batch`` contact QPs with ``n_contacts`` contacts at once.
 
@@ -129,11 +130,14 @@ def mapped_qp_function(
         Threads used by ``Function.map(batch, 'thread', threads)``.
     formulation : {'general', 'reduced', 'auto'}, default 'general'
         Problem the Function solves; 'auto' picks 'reduced' when the basis allows it.
+    n_rows_w : int, default 6
+        Rows of ``G`` and ``W``: the 6 root rows, plus the weighted joint-torque rows of the
+        effort split (:func:`~torquelimits.dynamics.qp.solve.solve_contact_forces`).
 
     Returns
     -------
     casadi.Function
-        Inputs ``G`` (6, V batch) horizontally stacked, ``W`` (6, batch); outputs
+        Inputs ``G`` (n_rows_w, V batch) horizontally stacked, ``W`` (n_rows_w, batch); outputs
         ``lam`` (V, batch), ``lam_a`` (R, batch), ``lam_x`` (V, batch); ``V = K n``,
         ``R = n`` (general) or ``V = 3 n``, ``R = 4 n`` (reduced).
     """
@@ -150,6 +154,7 @@ def mapped_qp_function(
         int(batch),
         int(threads),
         formulation,
+        int(n_rows_w),
     )
     with _CACHE_LOCK:
         cached = _FUNCTION_CACHE.get(key)
@@ -195,8 +200,8 @@ def mapped_qp_function(
 
     # Built in MX: measured faster here than an expanded SX Function for H and g, and
     # faster than passing H and g computed in NumPy (whose conversion costs more).
-    jacobian = ca.MX.sym("G", 6, n_vars)
-    wrench = ca.MX.sym("W", 6, 1)
+    jacobian = ca.MX.sym("G", int(n_rows_w), n_vars)
+    wrench = ca.MX.sym("W", int(n_rows_w), 1)
     hessian = 2.0 * (ca.mtimes(jacobian.T, jacobian) + eps * ca.MX.eye(n_vars))
     gradient = -2.0 * ca.mtimes(jacobian.T, wrench)
     result = qp(

@@ -55,7 +55,8 @@ class ContactSolution:
         ``W - G lam`` (N, N·m): the part of the root wrench the contacts do not supply; equal
         to ``W`` without contact, NaN for failed frames.
     objective : ndarray, shape (T,)
-        ``||W - G lam||^2 + eps ||lam||^2`` at the returned coefficients; NaN when failed.
+        ``||W - G lam||^2 + eps ||lam||^2`` (plus the effort rows, if any) at the returned
+        coefficients; NaN when failed.
     force_error_bound : ndarray, shape (T,)
         Certified upper bound (N) on the 2-norm of the error of the frame's stacked contact
         forces with respect to the exact QP optimum; 0 without contact.
@@ -86,15 +87,16 @@ def solve_group(
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     """Solve all frames sharing one active-contact count; returns lam, lam_a, lam_x.
 
-    ``jacobian`` is the full (T, 6, K n) contact Jacobian and the outputs are always those
+    ``jacobian`` is the full (T, R, K n) contact Jacobian (R = 6 root rows, plus the weighted
+    joint-torque rows of the effort split), ``wrench`` (T, R), and the outputs are always those
     of the original problem (shapes (T, K n), (T, n), (T, K n)), whichever formulation is
     solved.
     """
     formulation = resolve_formulation(formulation, basis)
-    n_frames, _, n_vars = jacobian.shape
+    n_frames, n_rows_w, n_vars = jacobian.shape
     if formulation == "reduced":
-        solved_jacobian = jacobian.reshape(n_frames, 6, n_contacts, 5)[..., :3].reshape(
-            n_frames, 6, 3 * n_contacts
+        solved_jacobian = jacobian.reshape(n_frames, n_rows_w, n_contacts, 5)[..., :3].reshape(
+            n_frames, n_rows_w, 3 * n_contacts
         )
         n_solved, n_rows = 3 * n_contacts, 4 * n_contacts
     else:
@@ -102,7 +104,7 @@ def solve_group(
     # Small groups use a smaller power-of-two map so that padding stays below 2x.
     group_batch = int(min(batch, 1 << max(0, int(np.ceil(np.log2(max(n_frames, 1)))))))
     function = mapped_qp_function(
-        n_contacts, basis, eps, solver, solver_options, group_batch, threads, formulation
+        n_contacts, basis, eps, solver, solver_options, group_batch, threads, formulation, n_rows_w
     )
     lam = np.empty((n_frames, n_solved))
     lam_a = np.empty((n_frames, n_rows))
@@ -113,8 +115,8 @@ def solve_group(
     # reads raw column-major memory: G (6, batch V) column-major is the C-order array
     # (batch, V, 6), W (6, batch) is (batch, 6), and each output (R, batch) is (batch, R).
     # Padding frames (G = 0, W = 0) have the trivial solution lam = 0.
-    block_g = np.zeros((group_batch, n_solved, 6))
-    block_w = np.zeros((group_batch, 6))
+    block_g = np.zeros((group_batch, n_solved, n_rows_w))
+    block_w = np.zeros((group_batch, n_rows_w))
     outputs = (
         np.empty((group_batch, n_solved)),
         np.empty((group_batch, n_rows)),
@@ -200,8 +202,17 @@ def solve_contact_forces(
     force_tol: float = DEFAULT_FORCE_TOL,
     infeasible_rtol: float = DEFAULT_INFEASIBLE_RTOL,
     formulation: str = "auto",
+    effort_jacobian: NDArray[np.float64] | None = None,
+    effort_torques: NDArray[np.float64] | None = None,
 ) -> ContactSolution:
     """Friction-pyramid contact forces that best supply each frame's root wrench.
+
+    Without ``effort_jacobian`` this is the paper's problem, ``min ||W - G lam||^2 +
+    eps ||lam||^2`` (the minimum-norm split). With it, the weighted joint torques that the
+    forces leave, ``tau = tau0 - E f``, join the objective: ``min ||W - G lam||^2 +
+    ||tau0 - E B lam||^2 + eps ||lam||^2`` (the minimum-effort split; the weights are folded
+    into ``E`` and ``tau0`` by the caller). It is the same least-squares form with more rows, so
+    the solver, the reduced formulation and the certificate are unchanged.
 
     Frames are grouped by their number of active contacts n; each group is solved by one
     mapped CasADi QP Function (docs/decisions.md), then certified frame by frame. With
@@ -246,6 +257,11 @@ def solve_contact_forces(
         Relative unexplained wrench above which a solved frame is ``'infeasible'``.
     formulation : {'auto', 'general', 'reduced'}, default 'auto'
         QP solved: 'auto' is 'reduced' for 4-sided pyramids; both have the same solution.
+    effort_jacobian : ndarray, shape (T, m, C, 3), optional
+        Weighted joint torques (N·m per N) that a unit world force at each candidate point
+        supplies to m joint-torque components (``J^T`` restricted to the effort joints).
+    effort_torques : ndarray, shape (T, m), optional
+        The same weighted components of the joint torques without contact forces (N·m).
 
     Returns
     -------
@@ -269,6 +285,19 @@ def solve_contact_forces(
         raise ContactQPError(
             f"force_tol must be > 0 and infeasible_rtol >= 0, got {force_tol}, {infeasible_rtol}"
         )
+    if (effort_jacobian is None) != (effort_torques is None):
+        raise ContactQPError("effort_jacobian and effort_torques go together")
+    if effort_jacobian is not None:
+        effort_jacobian = np.asarray(effort_jacobian, dtype=np.float64)
+        effort_torques = np.asarray(effort_torques, dtype=np.float64)
+        n_effort = effort_torques.shape[-1] if effort_torques.ndim == 2 else -1
+        if (effort_torques.shape != (wrench.shape[0], n_effort)
+                or effort_jacobian.shape != (wrench.shape[0], n_effort) + points.shape[1:]):
+            raise ContactQPError(f"effort_jacobian {effort_jacobian.shape} and effort_torques "
+                                 f"{effort_torques.shape} must be (T, m, C, 3) and (T, m), "
+                                 f"T, C = {wrench.shape[0]}, {points.shape[1]}")
+        if not (np.isfinite(effort_jacobian).all() and np.isfinite(effort_torques).all()):
+            raise ContactQPError("effort_jacobian and effort_torques must be finite")
     basis = pyramid_basis(mu, sides)
     # Validate even if no frame has contact.
     resolve_solver_options(solver, solver_options)
@@ -293,11 +322,20 @@ def solve_contact_forces(
         jacobian = contact_jacobian(
             points[frames[:, None], contact_index], root[frames], basis
         )
+        target = wrench[frames]
+        if effort_jacobian is not None:
+            # Rows of the joint torques: E (m, 3) per active contact, times its pyramid basis.
+            effort = effort_jacobian[frames[:, None], :, contact_index]  # (F, n, m, 3)
+            effort_rows = np.einsum("fcmi,ik->fmck", effort, basis.directions)
+            jacobian = np.concatenate(
+                [jacobian, effort_rows.reshape(frames.size, effort.shape[2], -1)], axis=1)
+            target = np.concatenate([target, effort_torques[frames]], axis=1)
         raw_lam, lam_a, lam_x = solve_group(
-            jacobian, wrench[frames], int(n_contacts), basis, eps, solver,
+            jacobian, target, int(n_contacts), basis, eps, solver,
             solver_options, int(batch), int(threads), formulation,
         )
-        cert = certify_solution(jacobian, wrench[frames], raw_lam, lam_a, lam_x, basis, eps)
+        cert = certify_solution(jacobian, target, raw_lam, lam_a, lam_x, basis, eps)
+        cert["residual"] = cert["residual"][:, :6]  # the root wrench's part
         objective_floor = cert["unconstrained_objective"] * (1.0 - 1e-9) - 1e-12
         solved = (
             np.isfinite(cert["force_error_bound"])

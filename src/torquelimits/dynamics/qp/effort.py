@@ -1,0 +1,85 @@
+"""Joint-torque rows of the minimum-effort split: ``tau = tau0 - E f`` on the loaded chains.
+
+The torque the parent exerts on segment j (segment frame j) is RNEA's free torque minus what
+the contact forces supply, ``(J^T f)_j = R_j^T sum_c (p_c - o_j) x f_c`` over the contacts c on
+segment j or its descendants (``o_j`` the joint's world position, ``R_j`` its world rotation).
+Joint torques are thus affine in the contact forces, and adding ``||tau||^2`` keeps the contact
+problem a QP (:func:`~torquelimits.dynamics.qp.solve.solve_contact_forces`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+#: Joints closer than this to the root at rest (m) are not effort joints: their "torque" is a
+#: moment inside the rigid pelvis (CMU's LHipJoint/RHipJoint sit at the root origin).
+ROOT_COINCIDENT = 0.01
+
+
+def effort_joints(parents: NDArray[np.int64], offsets: NDArray[np.float64],
+                  contact_segments: NDArray[np.int64]) -> NDArray[np.int64]:
+    """Joints whose torque the contacts change: ancestors of the candidate segments (sorted).
+
+    The root (its wrench is the QP's first term) and joints within :data:`ROOT_COINCIDENT` of
+    it at rest are left out.
+
+    Parameters
+    ----------
+    parents : (J,) int, -1 for the root, topological order
+    offsets : (J, 3) float, m, joint position in the parent frame at rest
+    contact_segments : (C,) int
+
+    Returns
+    -------
+    (m,) int
+    """
+    parents = np.asarray(parents)
+    rest = np.zeros((len(parents), 3))
+    for j in range(1, len(parents)):
+        rest[j] = rest[parents[j]] + offsets[j]  # translation only: the distance to the root
+    chain: set[int] = set()
+    for j in np.unique(contact_segments):
+        while j > 0:
+            chain.add(int(j))
+            j = parents[j]
+    return np.array(sorted(j for j in chain if np.linalg.norm(rest[j]) >= ROOT_COINCIDENT), dtype=np.int64)
+
+
+def effort_jacobian(positions: NDArray[np.float64], orientations: NDArray[np.float64],
+                    parents: NDArray[np.int64], joints: NDArray[np.int64], points: NDArray[np.float64],
+                    contact_segments: NDArray[np.int64]) -> NDArray[np.float64]:
+    """Joint torques per unit world force at each candidate point, ``(J^T)`` on ``joints``.
+
+    Parameters
+    ----------
+    positions : (T, J, 3) m, joint world positions (forward kinematics)
+    orientations : (T, J, 3, 3), world-from-segment rotations
+    parents : (J,) int
+    joints : (m,) int, effort joints (:func:`effort_joints`)
+    points : (T, C, 3) m, candidate contact points (world)
+    contact_segments : (C,) int
+
+    Returns
+    -------
+    (T, 3 m, C, 3) float, N·m per N: rows ``3 i .. 3 i + 2`` are joint ``joints[i]``'s torque
+    components in its segment frame, zero where the point is not on its subtree.
+    """
+    n_frames, n_candidates = points.shape[:2]
+    out = np.zeros((n_frames, 3 * len(joints), n_candidates, 3))
+    for c, segment in enumerate(contact_segments):
+        ancestors = set()
+        j = int(segment)
+        while j >= 0:
+            ancestors.add(j)
+            j = int(parents[j])
+        for i, joint in enumerate(joints):
+            if joint not in ancestors:
+                continue
+            arm = points[:, c] - positions[:, joint]  # (T, 3)
+            cross = np.zeros((n_frames, 3, 3))  # [arm]_x: arm x f = cross @ f
+            cross[:, 0, 1], cross[:, 0, 2] = -arm[:, 2], arm[:, 1]
+            cross[:, 1, 0], cross[:, 1, 2] = arm[:, 2], -arm[:, 0]
+            cross[:, 2, 0], cross[:, 2, 1] = -arm[:, 1], arm[:, 0]
+            out[:, 3 * i:3 * i + 3, c] = np.swapaxes(orientations[:, joint], 1, 2) @ cross
+    return out
