@@ -158,15 +158,18 @@ def test_contact_points_mirror_and_sit_on_the_sole(anny_adult):
     mirror = np.array([-1.0, 1.0, 1.0])  # the CMU rest skeleton's sagittal plane is x = 0
     for left, right in (("LeftFoot", "RightFoot"), ("LeftToeBase", "RightToeBase"), ("LeftHand", "RightHand")):
         np.testing.assert_allclose(model.contact_points[left], model.contact_points[right] * mirror, atol=0.01)
-    heel, medial, lateral = model.contact_points["LeftFoot"]
+    heel, heel_medial, heel_lateral, medial, lateral = model.contact_points["LeftFoot"]
     toe = model.contact_points["LeftToeBase"][0] + skeleton.offsets[skeleton.index("LeftToeBase")]
     # The rest skeleton faces -Y: heel behind the ankle, balls ahead of it by most of the foot
-    # bone, toe tip ahead of the balls, medial ball toward the midline (-x for the left foot).
+    # bone, toe tip ahead of the balls, medial points toward the midline (-x for the left foot).
     bone = -skeleton.offsets[skeleton.index("LeftToeBase"), 1]
     assert heel[1] > 0.02 and medial[1] < -0.6 * bone and lateral[1] < -0.6 * bone
     assert toe[1] < min(medial[1], lateral[1]) and medial[0] < lateral[0]
+    # The heel's medial and lateral edges: behind the ankle, 3-8 cm apart (heel width).
+    assert min(heel_medial[1], heel_lateral[1]) > 0.0 and 0.03 < heel_lateral[0] - heel_medial[0] < 0.08
+    heel = np.array([heel, heel_medial, heel_lateral])
     # All sole points within 1 cm of the foot's lowest point at rest (the sole is level).
-    sole = np.array([heel, medial, lateral, toe])[:, 2]
+    sole = np.array([*heel, medial, lateral, toe])[:, 2]
     assert sole.max() - sole.min() < 0.01
     # and below the ankle by a plausible ankle height (5-12 cm).
     assert 0.05 < -sole.mean() < 0.12

@@ -428,8 +428,10 @@ def contact_points_of_part(points: np.ndarray, kind: str, forward: np.ndarray, s
                            sole_band: float = 0.01) -> np.ndarray:
     """Which of a segment's surface points meet the ground or a support.
 
-    ``heel_ball`` (foot): heel = most backward vertex of the sole band, medial and lateral ball
-    = most medial and most lateral sole vertices of the front quarter of the sole; ``toe``: toe
+    ``heel_ball`` (foot): heel = most backward vertex of the sole band, medial and lateral heel
+    = most medial and most lateral sole vertices of its back quarter, medial and lateral ball =
+    the same of its front quarter (with the toe tip, the sole's polygon spans the whole foot,
+    so the centre of pressure can move where the data need it); ``toe``: toe
     tip = most forward sole vertex; ``palm``: the lowest vertex (palm down in a T-pose rest, an
     assumption that holds for CMU); ``tip``: the vertex farthest from the segment's joint. The
     sole band is the vertices within ``sole_band`` (m) of the segment's lowest point.
@@ -446,7 +448,7 @@ def contact_points_of_part(points: np.ndarray, kind: str, forward: np.ndarray, s
 
     Returns
     -------
-    (P,) int, indices into ``points``, 1 <= P <= 3
+    (P,) int, distinct indices into ``points``, 1 <= P <= 5
     """
     points = np.asarray(points, dtype=float)
     lateral_dir = np.cross(forward, [0.0, 0.0, 1.0])  # points to the subject's right
@@ -455,9 +457,12 @@ def contact_points_of_part(points: np.ndarray, kind: str, forward: np.ndarray, s
     if kind == "heel_ball":
         f = points[sole] @ forward
         heel = sole[np.argmin(f)]
+        back = sole[f <= f.min() + 0.25 * (f.max() - f.min())]
         front = sole[f >= f.min() + 0.75 * (f.max() - f.min())]
-        lat = points[front] @ lateral_dir
-        return np.array([heel, front[np.argmin(lat)], front[np.argmax(lat)]])
+        lat_back, lat_front = points[back] @ lateral_dir, points[front] @ lateral_dir
+        chosen = [heel, back[np.argmin(lat_back)], back[np.argmax(lat_back)],
+                  front[np.argmin(lat_front)], front[np.argmax(lat_front)]]
+        return np.array(list(dict.fromkeys(int(c) for c in chosen)))
     if kind == "toe":
         return sole[[np.argmax(points[sole] @ forward)]]
     if kind == "palm":
