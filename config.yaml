@@ -42,6 +42,8 @@ contacts:
   height_tol: 0.04        # m above the clip's estimated ground
   speed_tol: 0.5          # m/s (Ghoussayni et al. 2004 heel/toe threshold)
   ground_percentile: 5.0  # ground = this percentile of the per-frame lowest candidate point
+  release_height_tol: 0.04  # m: hysteresis release height (= height_tol: no hysteresis, measured best)
+  release_speed_tol: 0.5    # m/s: hysteresis release speed (= speed_tol: no hysteresis)
   mu: 1.0                 # friction coefficient (paper)
   sides: 4                # friction-pyramid sides (paper)
 

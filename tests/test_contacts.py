@@ -194,3 +194,17 @@ def test_contact_jacobian_rejects_mismatched_shapes() -> None:
         contact_jacobian(np.zeros((4, 2, 3)), np.zeros((3, 3)), basis)
     with pytest.raises(ValueError, match="contact_points"):
         contact_jacobian(np.zeros((4, 2)), np.zeros((4, 3)), basis)
+
+
+def test_hysteresis_keeps_held_runs_that_contain_a_seed() -> None:
+    from torquelimits.dynamics.contacts import hysteresis
+
+    seeds = np.array([[0, 0, 0, 1, 0, 0, 0, 0, 0, 0], [0, 0, 0, 0, 0, 0, 0, 0, 0, 0]], bool).T
+    held = np.array([[0, 1, 1, 1, 1, 0, 1, 1, 0, 0], [1, 1, 1, 1, 0, 0, 0, 0, 0, 0]], bool).T
+    got = hysteresis(seeds, held)
+    # Point 0: the run 1-4 holds a seed (kept both ways in time), the run 6-7 does not;
+    # point 1 was never strictly in contact, however long it skims the floor.
+    np.testing.assert_array_equal(got[:, 0], [0, 1, 1, 1, 1, 0, 0, 0, 0, 0])
+    assert not got[:, 1].any()
+    # Equal thresholds: no hysteresis, the strict flags come back.
+    np.testing.assert_array_equal(hysteresis(seeds, seeds), seeds)

@@ -64,6 +64,8 @@ properties:
       mu: {type: number, exclusiveMinimum: 0, description: Friction coefficient.}
       sides: {type: integer, minimum: 3, description: Sides of the friction pyramid.}
       ground_percentile: {type: number, minimum: 0, maximum: 50, description: Percentile of the per-frame lowest point taken as the ground.}
+      release_height_tol: {type: number, exclusiveMinimum: 0, default: 0.04, description: "m: a contact, once made, lasts while the point stays this low (hysteresis; = height_tol: none)."}
+      release_speed_tol: {type: number, exclusiveMinimum: 0, default: 0.5, description: "m/s: ... and this slow (= speed_tol: no hysteresis; docs/decisions.md)."}
   qp:
     type: object
     additionalProperties: false

@@ -30,6 +30,7 @@ __all__ = [
     "GroundPlane",
     "estimate_ground",
     "detect_contacts",
+    "hysteresis",
     "pyramid_basis",
     "contact_jacobian",
 ]
@@ -41,6 +42,13 @@ DEFAULT_GROUND_PERCENTILE: float = 5.0
 DEFAULT_HEIGHT_TOL: float = 0.04
 #: Speed (m/s) below which a point near the ground is taken to be in contact.
 DEFAULT_SPEED_TOL: float = 0.5
+#: Release thresholds of the contact hysteresis (see :func:`hysteresis`): a contact, once made,
+#: lasts while the point stays within this height (m) and below this speed (m/s). By default
+#: equal to the contact thresholds (no hysteresis): on the OpenSim walk a release speed of
+#: 0.8 m/s found every plate-loaded frame but flagged 2.5 % of frames falsely and lowered the
+#: torque correlations; on CMU 01_01 (hops) it cut infeasible frames only from 377 to 356.
+DEFAULT_RELEASE_HEIGHT_TOL: float = DEFAULT_HEIGHT_TOL
+DEFAULT_RELEASE_SPEED_TOL: float = DEFAULT_SPEED_TOL
 
 
 class GroundPlane(NamedTuple):
@@ -232,6 +240,41 @@ def detect_contacts(
     # Compare squared speeds: same decision, no square root over every point.
     slow = np.einsum("tpi,tpi->tp", velocity, velocity) <= speed_tol * speed_tol
     return near_ground & slow
+
+
+def hysteresis(seeds: NDArray[np.bool_], held: NDArray[np.bool_]) -> NDArray[np.bool_]:
+    """Contact flags with hysteresis: the runs of ``held`` frames that contain a ``seeds`` frame.
+
+    Per point, a contact starts only where the strict test holds (``seeds``: low and slow,
+    :func:`detect_contacts`) and then lasts, forwards and backwards in time, for as long as the
+    looser release test holds (``held``, the same test with the release thresholds). Why: a
+    low-pass filtered foot decelerates before touch-down and accelerates after take-off over
+    several frames, so a single threshold cuts stance short at both ends, and those frames
+    become "flight" frames whose root is not ballistic; a looser threshold alone would flag
+    swing points skimming the floor. The two-threshold (Schmitt-trigger) rule is the usual
+    cure for chattering event detection on noisy kinematics (e.g. O'Connor et al. 2007, Gait &
+    Posture 25:469, detect gait events on a filtered foot velocity with a threshold band).
+
+    Parameters
+    ----------
+    seeds, held : (T, P) bool; ``seeds`` should imply ``held`` (it is or-ed in)
+
+    Returns
+    -------
+    (T, P) bool
+    """
+    seeds = np.asarray(seeds, dtype=bool)
+    held = np.asarray(held, dtype=bool) | seeds
+    if seeds.shape != held.shape or seeds.ndim != 2:
+        raise ValueError(f"seeds {seeds.shape} and held {held.shape} must be the same (T, P) shape")
+    n_frames = held.shape[0]
+    # Label the runs of held frames per point (a new label wherever held switches on), then keep
+    # the runs that contain a seed.
+    starts = held & ~np.vstack([np.zeros((1, held.shape[1]), bool), held[:-1]])
+    labels = np.cumsum(starts, axis=0) + np.arange(held.shape[1]) * (n_frames + 1)
+    labels = np.where(held, labels, -1)
+    seeded = np.unique(labels[seeds])
+    return held & np.isin(labels, seeded)
 
 
 class PyramidBasis(NamedTuple):

@@ -28,8 +28,9 @@ import pyarrow.parquet as pq
 
 from torquelimits.body.segments import BodyModel
 from torquelimits.dynamics.qp import DEFAULT_FORCE_TOL, DEFAULT_INFEASIBLE_RTOL, solve_contact_forces
-from torquelimits.dynamics.contacts import (DEFAULT_GROUND_PERCENTILE, DEFAULT_HEIGHT_TOL, DEFAULT_SPEED_TOL, GroundPlane,
-                                   detect_contacts, estimate_ground)
+from torquelimits.dynamics.contacts import (DEFAULT_GROUND_PERCENTILE, DEFAULT_HEIGHT_TOL, DEFAULT_RELEASE_HEIGHT_TOL,
+                                            DEFAULT_RELEASE_SPEED_TOL, DEFAULT_SPEED_TOL, GroundPlane, detect_contacts,
+                                            estimate_ground, hysteresis)
 from torquelimits.core.rotations import quaternion_log
 from torquelimits.dynamics.kinematics import DEFAULT_CUTOFF_HZ, DEFAULT_FILTER_ORDER, Kinematics, joint_kinematics
 from torquelimits.core.motion import Motion, MotionError, forward_kinematics
@@ -59,6 +60,8 @@ class DynamicsSettings:
     gravity: float = 9.81
     height_tol: float = DEFAULT_HEIGHT_TOL
     speed_tol: float = DEFAULT_SPEED_TOL
+    release_height_tol: float = DEFAULT_RELEASE_HEIGHT_TOL
+    release_speed_tol: float = DEFAULT_RELEASE_SPEED_TOL
     ground_percentile: float = DEFAULT_GROUND_PERCENTILE
     mu: float = 1.0
     sides: int = 4
@@ -86,6 +89,8 @@ class DynamicsSettings:
                    filter_order=d.get("filter_order", defaults.filter_order),
                    height_tol=c.get("height_tol", defaults.height_tol), speed_tol=c.get("speed_tol", defaults.speed_tol),
                    ground_percentile=c.get("ground_percentile", defaults.ground_percentile),
+                   release_height_tol=c.get("release_height_tol", defaults.release_height_tol),
+                   release_speed_tol=c.get("release_speed_tol", defaults.release_speed_tol),
                    mu=c.get("mu", defaults.mu), sides=c.get("sides", defaults.sides), eps=q.get("eps", defaults.eps),
                    solver=q.get("solver", defaults.solver), solver_options=dict(q.get("solver_options") or {}),
                    batch=q.get("batch", defaults.batch), threads=q.get("threads", defaults.threads),
@@ -191,7 +196,9 @@ def clip_contacts(motion: Motion, body: BodyModel, settings: DynamicsSettings,
         points = positions[:, segments] + np.einsum("tcab,cb->tca", orientations[:, segments], local_points)
         velocity = np.gradient(points, 1.0 / motion.frame_rate, axis=0)
         ground = estimate_ground(points, velocity, settings.speed_tol, settings.ground_percentile)
-        active = detect_contacts(points, velocity, ground, settings.height_tol, settings.speed_tol)
+        active = hysteresis(
+            detect_contacts(points, velocity, ground, settings.height_tol, settings.speed_tol),
+            detect_contacts(points, velocity, ground, settings.release_height_tol, settings.release_speed_tol))
     return ClipContacts(motion, kin, points, segments, active, ground)
 
 

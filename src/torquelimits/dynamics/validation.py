@@ -18,7 +18,7 @@ from scipy.spatial import Delaunay
 from torquelimits.dynamics.contacts import GroundPlane
 
 __all__ = ["foot_sides", "support_phase", "foot_vertical_forces", "balancing_cop", "cop_inside_support",
-           "peak_abs"]
+           "peak_abs", "opensim_comparison"]
 
 #: Segment-name prefixes of the left and right feet (CMU and SMPL names).
 LEFT_FOOT = ("LeftFoot", "LeftToeBase", "L_Ankle", "L_Foot")
@@ -126,3 +126,52 @@ def peak_abs(values: NDArray[np.float64], mask: NDArray[np.bool_]) -> float:
     selected = np.abs(values[mask])
     selected = selected[np.isfinite(selected)]
     return float(selected.max()) if len(selected) else float("nan")
+
+
+#: OpenSim gait2392 coordinates compared, and the CMU segment (without side) that carries each.
+OPENSIM_COORDINATES = {"hip_flexion": "UpLeg", "knee_angle": "Leg", "ankle_angle": "Foot"}
+
+
+def opensim_comparison(names: Sequence[str], joint_torques: NDArray[np.float64], active: NDArray[np.bool_],
+                       forces: NDArray[np.float64], contact_segments: NDArray[np.int64],
+                       reference) -> dict[str, float]:
+    """Figures of one run on the OpenSim walk against its plates and inverse dynamics.
+
+    Parameters
+    ----------
+    names : J segment names (CMU layout)
+    joint_torques : (T, J, 3) N·m, segment frames; forces (T, C, 3) N; active (T, C) bool
+    contact_segments : (C,) int
+    reference : DataFrame ``reference.parquet`` of ``../shared/mocap/opensim-walk`` (T rows)
+
+    Returns
+    -------
+    dict: per side ``s`` in (left, right): ``contact_hit_s`` (share of plate-loaded frames
+    with contact), ``false_contact_s`` (share of all frames with contact but an unloaded
+    plate), ``fz_rms_pct_bw_s`` (rms error of the foot's vertical force, % of body weight);
+    per coordinate ``c`` and side: ``corr_c_s`` (correlation with OpenSim's moment over the
+    frames it covers) and ``peak_c_s``, ``reference_peak_c_s`` (largest |moment|, N·m/kg).
+    """
+    sides = foot_sides(names, contact_segments)
+    fz = foot_vertical_forces(forces, active, sides)
+    weight = float(reference["bodyweight_n"].iloc[0])
+    mass = weight / 9.81
+    out: dict[str, float] = {}
+    for k, side in enumerate(("left", "right")):
+        loaded = reference[f"fz_{side}"].to_numpy() > 50.0
+        found = active[:, sides == k].any(axis=1)
+        out[f"contact_hit_{side}"] = float(found[loaded].mean())
+        out[f"false_contact_{side}"] = float((found & ~loaded).mean())
+        out[f"fz_rms_pct_bw_{side}"] = float(np.sqrt(np.mean((fz[:, k] - reference[f"fz_{side}"]) ** 2))
+                                             / weight * 100)
+    covered = reference["id_hip_flexion_r"].notna().to_numpy()
+    for coordinate, segment in OPENSIM_COORDINATES.items():
+        for side, prefix in (("r", "Right"), ("l", "Left")):
+            axis = reference[[f"axis_{coordinate}_{side}_{a}" for a in "xyz"]].to_numpy()
+            tau = np.einsum("ti,ti->t", joint_torques[:, list(names).index(prefix + segment)], axis)[covered]
+            ident = reference[f"id_{coordinate}_{side}"].to_numpy()[covered]
+            key = f"{coordinate}_{'right' if side == 'r' else 'left'}"
+            out[f"corr_{key}"] = float(np.corrcoef(tau, ident)[0, 1])
+            out[f"peak_{key}"] = float(np.abs(tau).max() / mass)
+            out[f"reference_peak_{key}"] = float(np.abs(ident).max() / mass)
+    return out

@@ -1,0 +1,137 @@
+"""Validation table of the dynamics stage over every real clip in ``../shared/mocap/`` (prints only).
+
+Per clip: frames, share ``infeasible``, mean vertical ground force / body weight, root residual
+force (% BW) and moment (N·m), median and 95th percentile over frames with contact, share of
+contact frames whose balancing centre of pressure lies inside the support polygon, and peak
+sagittal hip, knee and ankle torques (N·m/kg, both sides, the segment-frame x component: the
+mediolateral axis of the CMU layout) in single and double support. On the OpenSim walk also
+each foot's vertical force against its plate, contact detection against the plates and the
+correlation of the torques with OpenSim's inverse dynamics.
+
+Published peak sagittal moments (N·m/kg, external-load-free internal moments, adult gait):
+walking at ~1.2-1.4 m/s: ankle 1.4-1.8, knee 0.4-1.0, hip 0.6-1.2 (Winter, *Biomechanics and
+Motor Control of Human Movement*, 4th ed. 2009, ch. 5, and Winter 1991, *The Biomechanics and
+Motor Control of Human Gait*: normal-cadence ensemble averages); running ~3-4 m/s: knee 2.5-3.4,
+hip 1.5-2.6, ankle 2.0-3.8 (Schache et al. 2011, Med Sci Sports Exerc 43:1260; Hamner & Delp
+2013, J Biomech 46:780). These ranges are for the whole stride, so a per-phase peak may be lower.
+
+Clips the pipeline cannot read yet (the Character Creator rig, ASF/AMC) are listed with the
+reason. Run (about a minute; first Anny build per machine ~90 s):
+
+    PYTHONPATH=src python benchmarks/validation_figures.py [--split min_norm] [key=value ...]
+
+where ``key=value`` overrides a DynamicsSettings field (e.g. ``effort_weight=1e-3``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+REPO = Path(__file__).resolve().parents[1]
+SHARED = REPO.parent / "shared" / "mocap"
+
+from torquelimits.body.subjects import SubjectInfo, build_subject_model, read_subjects_table  # noqa: E402
+from torquelimits.dynamics import validation as V  # noqa: E402
+from torquelimits.dynamics.shard import DynamicsSettings, clip_dynamics  # noqa: E402
+from torquelimits.ingest.corpus import read_clip  # noqa: E402
+
+CMU_UNIT = 0.0254 / 0.45
+#: (clip label, path below ../shared/mocap, corpus entry, subject info, published kind)
+CLIPS = [
+    ("cmu/02_01 walk", "cmu/02_01.bvh", {"format": "bvh", "length_unit": CMU_UNIT, "up_axis": "y"},
+     SubjectInfo(height=1.75, gender=0.0), "walk"),
+    ("cmu/01_01 hops", "cmu/01_01.bvh", {"format": "bvh", "length_unit": CMU_UNIT, "up_axis": "y"},
+     SubjectInfo(), "jump"),
+    ("cmu-cc-rig/02_03 run", "cmu-cc-rig/02_03.bvh", {"format": "bvh", "length_unit": 0.01, "up_axis": "z"},
+     SubjectInfo(), "run"),
+    ("cmu-asf/13_39 jump", "cmu-asf/13_39.amc", {"format": "asf", "length_unit": CMU_UNIT}, SubjectInfo(), "jump"),
+    ("opensim-walk", "opensim-walk/gait2392s01_walk1.bvh",
+     {"format": "bvh", "length_unit": 0.056444, "up_axis": "y", "subjects": "opensim-walk/subjects.csv"},
+     None, "walk"),
+]
+PUBLISHED = {"walk": {"hip": "0.6-1.2", "knee": "0.4-1.0", "ankle": "1.4-1.8"},
+             "run": {"hip": "1.5-2.6", "knee": "2.5-3.4", "ankle": "2.0-3.8"},
+             "jump": {"hip": "-", "knee": "-", "ankle": "-"}}
+JOINTS = {"hip": "UpLeg", "knee": "Leg", "ankle": "Foot"}
+
+
+def clip_figures(label: str, relative: str, corpus: dict, info: SubjectInfo | None, settings: DynamicsSettings
+                 ) -> tuple[dict, dict | None]:
+    path = SHARED / relative
+    corpus = {"name": label, **corpus}
+    stem = path.stem.split("_")[0]
+    if info is None:
+        info = read_subjects_table(SHARED / corpus.pop("subjects"))[stem]
+    body, _ = build_subject_model(stem, str(path), corpus, {"density": 985.0}, info=info)
+    motion = read_clip(str(path), corpus, subject=stem)
+    result = clip_dynamics(motion, body, settings)
+    names = motion.skeleton.names
+    sides = V.foot_sides(names, result.contact_segments)
+    phase = V.support_phase(result.active, sides)
+    weight = body.total_mass * settings.gravity
+    contact = result.active.any(axis=1)
+    residual_force = np.linalg.norm(result.root_residual[contact, :3], axis=1) / weight * 100
+    residual_moment = np.linalg.norm(result.root_residual[contact, 3:], axis=1)
+    cop = V.balancing_cop(result.root_wrench, result.kinematics.root_position, result.ground)
+    row = {"clip": label, "frames": motion.n_frames, "infeasible_%": 100 * np.mean(result.status == "infeasible"),
+           "grf/bw": V.foot_vertical_forces(result.forces, result.active, sides).sum(axis=1).mean() / weight,
+           "resF_med_%bw": np.nanmedian(residual_force), "resF_p95_%bw": np.nanpercentile(residual_force, 95),
+           "resM_med_Nm": np.nanmedian(residual_moment), "resM_p95_Nm": np.nanpercentile(residual_moment, 95),
+           "cop_in": np.nanmean(V.cop_inside_support(cop, result.contact_points, result.active))}
+    for joint, segment in JOINTS.items():
+        for support in ("single", "double"):
+            peaks = [V.peak_abs(result.joint_torques[:, names.index(side + segment), 0], phase == support)
+                     for side in ("Left", "Right")]
+            row[f"{joint}_{support[0]}s"] = np.nanmax(peaks) / body.total_mass
+    kind = CLIPS[[c[0] for c in CLIPS].index(label)][4]
+    row.update({f"pub_{j}": PUBLISHED[kind][j] for j in JOINTS})
+    extra = None
+    if label == "opensim-walk":
+        reference = pd.read_parquet(path.parent / "reference.parquet")
+        extra = V.opensim_comparison(names, result.joint_torques, result.active, result.forces,
+                                     result.contact_segments, reference)
+    return row, extra
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--split", choices=("min_effort", "min_norm"), default=None)
+    parser.add_argument("overrides", nargs="*", help="DynamicsSettings field=value")
+    args = parser.parse_args(argv)
+    fields = {}
+    for item in args.overrides:
+        key, value = item.split("=", 1)
+        fields[key] = float(value) if key != "solver" else value
+    if args.split:
+        fields["split"] = args.split
+    settings = DynamicsSettings(**fields)
+    if not SHARED.is_dir():
+        sys.exit(f"{SHARED} not found: the validation clips live beside the repository")
+    rows, skipped, opensim = [], [], None
+    for label, relative, corpus, info, _ in CLIPS:
+        try:
+            row, extra = clip_figures(label, relative, corpus, info, settings)
+        except Exception as error:  # one clip the pipeline cannot take must not hide the others
+            skipped.append((label, f"{type(error).__name__}: {str(error).splitlines()[0][:150]}"))
+            continue
+        rows.append(row)
+        opensim = extra if extra is not None else opensim
+    print(f"settings: split={settings.split} effort_weight={settings.effort_weight} eps={settings.eps} "
+          f"cutoff_hz={settings.cutoff_hz}")
+    with pd.option_context("display.width", 250, "display.max_columns", 40, "display.float_format", "{:.2f}".format):
+        print(pd.DataFrame(rows).set_index("clip").T.to_string())
+    for label, reason in skipped:
+        print(f"skipped {label}: {reason}")
+    if opensim:
+        print("\nOpenSim walk against its force plates and OpenSim inverse dynamics (Delp et al. 2007):")
+        for key, value in opensim.items():
+            print(f"  {key:32s} {value:8.3f}")
+
+
+if __name__ == "__main__":
+    main()
