@@ -26,6 +26,7 @@ where ``key=value`` overrides a DynamicsSettings field (e.g. ``effort_weight=1e-
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 from pathlib import Path
 
@@ -109,7 +110,7 @@ def main(argv: list[str] | None = None) -> None:
         fields[key] = float(value) if key != "solver" else value
     if args.split:
         fields["split"] = args.split
-    settings = DynamicsSettings(**fields)
+    settings = dataclasses.replace(DynamicsSettings.from_config({}), **fields)
     if not SHARED.is_dir():
         sys.exit(f"{SHARED} not found: the validation clips live beside the repository")
     rows, skipped, opensim = [], [], None

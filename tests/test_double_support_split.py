@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -85,8 +87,8 @@ def test_min_effort_split_is_the_least_squares_optimum_and_min_norm_is_the_paper
         x = np.linalg.solve(reduced.T @ reduced + eps * np.eye(reduced.shape[1]), reduced.T @ b).reshape(-1, 3)
         assert np.all(np.abs(x[:, 1:]).sum(axis=1) < mu * x[:, 0]), ("closed form must be interior", x)
         np.testing.assert_allclose(solution.forces[frame], x[:, [1, 2, 0]], rtol=1e-6, atol=1e-6)
-    min_norm = clip_dynamics(motion, body, DynamicsSettings(split="min_norm", cutoff_hz=None))
-    min_effort = clip_dynamics(motion, body, DynamicsSettings(split="min_effort", cutoff_hz=None))
+    min_norm = clip_dynamics(motion, body, DynamicsSettings.from_config({"qp": {"split": "min_norm"}, "dynamics": {"cutoff_hz": None}}))
+    min_effort = clip_dynamics(motion, body, DynamicsSettings.from_config({"qp": {"split": "min_effort"}, "dynamics": {"cutoff_hz": None}}))
     legs = [2, 3, 4, 5, 6, 7]
     norm = lambda r: np.linalg.norm(r.joint_torques[frame, legs])  # noqa: E731
     assert norm(min_effort) < norm(min_norm)
@@ -95,6 +97,8 @@ def test_min_effort_split_is_the_least_squares_optimum_and_min_norm_is_the_paper
 
 
 def test_split_setting_is_validated():
+    with pytest.raises(ValueError, match="split"):
+        DynamicsSettings.from_config({"qp": {"split": "balanced"}})
     with pytest.raises(ValueError, match="qp.split"):
-        DynamicsSettings(split="balanced")
+        dataclasses.replace(DynamicsSettings.from_config({}), split="balanced")
     assert DynamicsSettings.from_config({"qp": {"split": "min_norm"}}).split == "min_norm"

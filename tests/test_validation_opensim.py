@@ -39,7 +39,7 @@ def opensim_walk(shared_dir):
 
 def test_opensim_walk_contacts_forces_and_torques_follow_the_measurements(opensim_walk):
     motion, body, reference = opensim_walk
-    result = clip_dynamics(motion, body, DynamicsSettings())
+    result = clip_dynamics(motion, body, DynamicsSettings.from_config({}))
     figures = V.opensim_comparison(motion.skeleton.names, result.joint_torques, result.active, result.forces,
                                    result.contact_segments, reference)
     for side in ("left", "right"):
@@ -50,7 +50,7 @@ def test_opensim_walk_contacts_forces_and_torques_follow_the_measurements(opensi
         assert figures[f"corr_knee_angle_{side}"] >= 0.8, figures
         assert figures[f"corr_hip_flexion_{side}"] >= 0.85, figures
     # The paper's minimum-norm split on the same walk: knee torques barely follow OpenSim's.
-    paper = clip_dynamics(motion, body, DynamicsSettings(split="min_norm"))
+    paper = clip_dynamics(motion, body, DynamicsSettings.from_config({"qp": {"split": "min_norm"}}))
     knee = V.opensim_comparison(motion.skeleton.names, paper.joint_torques, paper.active, paper.forces,
                                 paper.contact_segments, reference)["corr_knee_angle_left"]
     assert knee < figures["corr_knee_angle_left"] - 0.2

@@ -22,10 +22,9 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
+from torquelimits.core.config import config_section
+
 __all__ = [
-    "DEFAULT_GROUND_PERCENTILE",
-    "DEFAULT_HEIGHT_TOL",
-    "DEFAULT_SPEED_TOL",
     "PyramidBasis",
     "GroundPlane",
     "estimate_ground",
@@ -35,20 +34,8 @@ __all__ = [
     "contact_jacobian",
 ]
 
-#: Percentile of the per-frame lowest candidate point used as the ground height (see
-#: :func:`estimate_ground`).
-DEFAULT_GROUND_PERCENTILE: float = 5.0
-#: Height above the estimated ground (m) below which a point may be in contact.
-DEFAULT_HEIGHT_TOL: float = 0.04
-#: Speed (m/s) below which a point near the ground is taken to be in contact.
-DEFAULT_SPEED_TOL: float = 0.5
-#: Release thresholds of the contact hysteresis (see :func:`hysteresis`): a contact, once made,
-#: lasts while the point stays within this height (m) and below this speed (m/s). By default
-#: equal to the contact thresholds (no hysteresis): on the OpenSim walk a release speed of
-#: 0.8 m/s found every plate-loaded frame but flagged 2.5 % of frames falsely and lowered the
-#: torque correlations; on CMU 01_01 (hops) it cut infeasible frames only from 377 to 356.
-DEFAULT_RELEASE_HEIGHT_TOL: float = DEFAULT_HEIGHT_TOL
-DEFAULT_RELEASE_SPEED_TOL: float = DEFAULT_SPEED_TOL
+#: Keyword defaults: the config schema's ``contacts`` section (the one place defaults live).
+_CONTACTS = config_section("contacts")
 
 
 class GroundPlane(NamedTuple):
@@ -79,8 +66,8 @@ class GroundPlane(NamedTuple):
 def estimate_ground(
     points_world: NDArray[np.float64],
     point_velocity: NDArray[np.float64],
-    speed_tol: float = DEFAULT_SPEED_TOL,
-    percentile: float = DEFAULT_GROUND_PERCENTILE,
+    speed_tol: float = _CONTACTS["speed_tol"],
+    percentile: float = _CONTACTS["ground_percentile"],
 ) -> GroundPlane:
     """Estimate one clip's ground plane from its candidate contact points.
 
@@ -169,8 +156,8 @@ def detect_contacts(
     points_world: NDArray[np.float64],
     point_velocity: NDArray[np.float64],
     ground: GroundPlane | float,
-    height_tol: float = DEFAULT_HEIGHT_TOL,
-    speed_tol: float = DEFAULT_SPEED_TOL,
+    height_tol: float = _CONTACTS["height_tol"],
+    speed_tol: float = _CONTACTS["speed_tol"],
 ) -> NDArray[np.bool_]:
     """Flag candidate points that touch the ground: low and (nearly) still.
 
@@ -251,7 +238,8 @@ def hysteresis(seeds: NDArray[np.bool_], held: NDArray[np.bool_]) -> NDArray[np.
     low-pass filtered foot decelerates before touch-down and accelerates after take-off over
     several frames, so a single threshold cuts stance short at both ends, and those frames
     become "flight" frames whose root is not ballistic; a looser threshold alone would flag
-    swing points skimming the floor. The two-threshold (Schmitt-trigger) rule is the usual
+    swing points skimming the floor. (Measured, docs/decisions.md: off by default, i.e. the
+    ``contacts.release_*`` keys equal the contact thresholds.) The two-threshold (Schmitt-trigger) rule is the usual
     cure for chattering event detection on noisy kinematics (e.g. O'Connor et al. 2007, Gait &
     Posture 25:469, detect gait events on a filtered foot velocity with a threshold band).
 
