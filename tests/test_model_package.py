@@ -163,7 +163,7 @@ def test_identity_is_the_content_config_not_output_paths(published):
 def test_verify_detects_tampering(published, tmp_path):
     _, _, _, package = published
     copy = tmp_path / "copy"
-    shutil.copytree(package, copy)
+    shutil.copytree(package, copy, copy_function=shutil.copyfile)  # published files are read-only
     mp.verify_package(copy)
     data = bytearray((copy / "grids.parquet").read_bytes())
     data[len(data) // 2] ^= 0xFF

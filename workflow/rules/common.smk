@@ -1,6 +1,27 @@
-# Names shared by the rules: where results go, the corpora by name, their shards.
+# Names shared by the rules, the start-up checks of the config, and the corpus listings.
+from pathlib import Path
+
+from torquelimits.core.config import corpus_config
+from torquelimits.ingest.corpus import corpus_config_problems
+from torquelimits.ingest.listing import listing_paths, write_stamps
+
 RESULTS = config["results"]
-CORPORA = {c["name"]: c for c in config["corpora"]}
+# The checkout that runs the workflow (its git commit goes into the package manifest).
+WORKFLOW_DIR = str(Path(workflow.basedir).resolve())
+
+
+CONFIG_PROBLEMS = corpus_config_problems([corpus_config(c) for c in config["corpora"]],
+                                         generated=[config["demo"]["path"]])
+if CONFIG_PROBLEMS:
+    raise ValueError("invalid config:\n  " + "\n  ".join(CONFIG_PROBLEMS))
+
+CORPORA = {c["name"]: corpus_config(c) for c in config["corpora"]}
+# List every corpus that exists now (the generated demo corpus is listed once it exists):
+# stat every clip, hash the changed ones, rewrite a shard's listing only when it changed, so
+# that exactly the shards with changed clips rerun.
+for _corpus in CORPORA.values():
+    if Path(_corpus["path"]).is_dir():
+        write_stamps(_corpus, RESULTS)
 
 
 wildcard_constraints:
@@ -10,6 +31,14 @@ wildcard_constraints:
 
 def corpus_shards(corpus):
     return list(range(CORPORA[corpus]["shards"]))
+
+
+def listing(corpus):
+    return listing_paths(RESULTS, CORPORA[corpus])
+
+
+def motion_stores(corpus):
+    return [f"{RESULTS}/{corpus}/motions/shard{k}.arrow" for k in corpus_shards(corpus)]
 
 
 def model_receipt():
