@@ -7,9 +7,8 @@ import trimesh
 import pyarrow.parquet as pq
 
 from torquelimits.core.tables import BODY_SEGMENTS
-from torquelimits.body.segments import (
-    CMU_ANNY_SEGMENT_MAP, BodyMesh, BodyModelError, build_body_model, read_body_table,
-    segment_faces, write_body_table)
+from torquelimits.body.files import read_body_table, write_body_table
+from torquelimits.body.segments import CMU_ANNY_SEGMENT_MAP, BodyMesh, BodyModelError, build_body_model, segment_faces
 from torquelimits.core.motion import Skeleton
 from synthetic import grid_box
 
@@ -179,6 +178,7 @@ def test_contact_points_mirror_and_sit_on_the_sole(anny_adult):
     assert 0.05 < -sole.mean() < 0.12
 
 
+@pytest.mark.slow
 def test_leg_length_fit_matches_drillis_contini(cmu_skeleton):
     pytest.importorskip("anny")
     from torquelimits.body.anny import (LEG_LENGTH_PER_STATURE, anny_body_mesh, fit_anny_phenotype,

@@ -13,7 +13,7 @@ import re
 
 import pandas as pd
 
-from torquelimits.body.segments import plot_segments, write_body_table
+from torquelimits.body.files import plot_segments, write_body_table
 from torquelimits.body.subjects import build_subject_models
 from torquelimits.core.atomic import atomic_directory, atomic_path, write_text
 from torquelimits.ingest.listing import body_clip_walk, body_record_json, body_stamp_text, subjects_sha256
