@@ -51,3 +51,11 @@ def cmu_walk_dynamics(cmu_walk, cmu_walk_body):
 
     motion = read_bvh(cmu_walk, length_unit=0.0254 / 0.45)
     return motion, cmu_walk_body, clip_dynamics(motion, cmu_walk_body, DynamicsSettings())
+
+
+@pytest.fixture(scope="session")
+def small_package(tmp_path_factory) -> Path:
+    """A published two-subject synthetic package with body sizes (tests/package_builder.py)."""
+    from package_builder import build_small_package
+
+    return build_small_package(tmp_path_factory.mktemp("small_package"))

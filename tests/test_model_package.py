@@ -3,10 +3,8 @@ from __future__ import annotations
 
 import hashlib
 import json
-import runpy
 import shutil
 from pathlib import Path
-from types import SimpleNamespace
 
 import numpy as np
 import pandas as pd
@@ -15,61 +13,14 @@ import pytest
 from torquelimits.limits import networks as ln
 from torquelimits.package import publish as mp
 
-SCRIPT = Path(__file__).resolve().parents[1] / "workflow" / "scripts" / "build_limits.py"
-JOINTS = {"knee": {"kind": "hinge", "sides": {"left": "LeftLeg", "right": "RightLeg"}},
-          "hip": {"kind": "ball", "sides": {"left": "LeftUpLeg"}}}
-
-
-def _limits(models_dir: Path, seed: int = 0) -> dict:
-    """Small but complete limits config: few cells and epochs keep the test fast."""
-    return {"package_name": "synthetic", "package_version": "1.0.0", "models_dir": str(models_dir),
-            "joints": JOINTS,
-            "grid": {"angle_bins": 8, "velocity_bins": 6},
-            "training": {"samples_per_cell": 20, "max_epochs": 3, "seed": seed},
-            "plots": {"max_points": 500, "dpi": 50}}
-
-
-def _samples(n: int = 4000) -> pd.DataFrame:
-    """Mirrored knees about +/-x and a hip, with torque rising with flexion."""
-    rng = np.random.default_rng(0)
-    parts = []
-    for joint, axis in (("LeftLeg", [1.0, 0, 0]), ("RightLeg", [-1.0, 0, 0]),
-                        ("LeftUpLeg", [0.0, 0.6, 0.8])):
-        axis = np.array(axis)
-        flexion = rng.uniform(-0.05, 2.0, n)
-        velocity = rng.normal(0.0, 3.0, n)
-        torque = 40.0 * flexion * (1 - 0.05 * velocity) + rng.normal(0, 10.0, n)
-        parts.append(pd.DataFrame({
-            "corpus": "synthetic", "clip": np.where(np.arange(n) < n // 2, "c1", "c2"),
-            "subject": "s01", "frame": np.arange(n, dtype=np.int32), "time": np.arange(n) / 120.0,
-            "joint": joint,
-            **{f"rot_{c}": flexion * axis[i] for i, c in enumerate("xyz")},
-            **{f"omega_{c}": velocity * axis[i] for i, c in enumerate("xyz")},
-            **{f"tau_{c}": torque * axis[i] for i, c in enumerate("xyz")},
-            "n_contacts": np.int16(1), "grf_x": 0.0, "grf_y": 0.0, "grf_z": 700.0,
-            "residual_force": 0.0, "residual_moment": 0.0,
-            "qp_status": np.where(np.arange(n) % 50 == 0, "failed", "ok")}))
-    return pd.concat(parts, ignore_index=True)
-
-
-def _run_script(tmp: Path, limits: dict, tag: str) -> dict:
-    """Run workflow/scripts/build_limits.py as Snakemake would, with an injected ``snakemake``."""
-    receipt = tmp / f"receipt_{tag}.json"
-    snakemake = SimpleNamespace(
-        input=SimpleNamespace(samples=[str(tmp / "samples.parquet")],
-                              manifests=[str(tmp / "manifest.parquet")]),
-        params=SimpleNamespace(limits=limits, config={"limits": limits, "body": {"density": 1000}}),
-        output=SimpleNamespace(receipt=str(receipt)), log=[str(tmp / "limits.log")])
-    runpy.run_path(str(SCRIPT), init_globals={"snakemake": snakemake})
-    return json.loads(receipt.read_text())
+from package_builder import JOINTS, run_limits_script as _run_script, small_limits as _limits, \
+    synthetic_samples as _samples, write_inputs
 
 
 @pytest.fixture(scope="module")
 def published(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("limits")
-    _samples().to_parquet(tmp / "samples.parquet", index=False)
-    pd.DataFrame({"clip_id": ["c2", "c1"], "path": ["/x/c2.bvh", "/x/c1.bvh"],
-                  "sha256": ["b" * 64, "a" * 64]}).to_parquet(tmp / "manifest.parquet", index=False)
+    write_inputs(tmp, _samples())
     limits = _limits(tmp / "models")
     receipt = _run_script(tmp, limits, "first")
     return tmp, limits, receipt, Path(receipt["path"])
@@ -86,7 +37,7 @@ def test_package_contents_and_hashes(published):
     names = {p.name for p in package.iterdir()}
     assert expected_onnx | {"grids.parquet", "samples_summary.parquet", "manifest.json",
                             "MODEL_CARD.md", "knee_left.png", "knee_right.png",
-                            "hip_left.png"} == names
+                            "hip_left.png", "plot_samples.parquet"} == names
     for name, digest in manifest["files"].items():
         assert hashlib.sha256((package / name).read_bytes()).hexdigest() == digest
     # Corpus hash over sorted (clip_id, sha256), computed independently.

@@ -5,11 +5,14 @@ rule limits:
     input:
         samples=[f"{RESULTS}/{c}/samples/shard{s}.parquet" for c in CORPORA for s in corpus_shards(c)],
         manifests=[f"{RESULTS}/{c}/manifest.parquet" for c in CORPORA],
+        # Body mass and height per subject: the normalised limits and the Anderson bound.
+        bodies=[f"{RESULTS}/{c}/body/segments.parquet" for c in CORPORA],
     output:
         receipt=model_receipt(),
     params:
         limits=config["limits"],
         config=config,
+        corpora=list(CORPORA),
     threads: 1
     conda:
         "../../environment.yml"

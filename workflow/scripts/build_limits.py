@@ -1,8 +1,10 @@
 """Snakemake script: samples Parquet files -> published torque-limit package (issue 5).
 
 Inputs: ``snakemake.input.samples`` (list of samples Parquet files, possibly several
-corpora) and ``snakemake.input.manifests`` (corpus manifests with clip_id, path,
-sha256).  Params: ``snakemake.params.limits`` (the ``limits`` config section) and
+corpora), ``snakemake.input.manifests`` (corpus manifests with clip_id, path,
+sha256) and optionally ``snakemake.input.bodies`` (each corpus's body table, in the order of
+``snakemake.params.corpora``: subject masses and heights for the normalised limits).
+Params: ``snakemake.params.limits`` (the ``limits`` config section) and
 ``snakemake.params.config`` (the full config).  Output: ``snakemake.output.receipt``,
 a small JSON file.  The package directory itself is not a Snakemake output, because
 Snakemake deletes outputs before a rerun and a published version must never vanish;
@@ -19,6 +21,7 @@ import torch
 
 from torquelimits.limits.coordinates import REQUIRED_COLUMNS, parse_joint_config
 from torquelimits.limits.fit import resolve_limits_config
+from torquelimits.package.normalised import subject_sizes
 from torquelimits.package.publish import build_and_publish
 
 
@@ -35,8 +38,13 @@ def main(snakemake) -> None:  # noqa: ANN001 - the object Snakemake injects
     samples = pd.concat([pd.read_parquet(p, columns=list(REQUIRED_COLUMNS), filters=[("joint", "in", joints)])
                          for p in samples_files], ignore_index=True)
     manifests = [pd.read_parquet(p) for p in manifest_files]
+    bodies = list(getattr(snakemake.input, "bodies", []) or [])
+    sizes = (subject_sizes({corpus: pd.read_parquet(p, columns=["subject", "total_mass", "height"])
+                            for corpus, p in zip(snakemake.params.corpora, bodies, strict=True)})
+             if bodies else None)
     receipt = build_and_publish(samples, manifests, dict(snakemake.params.limits),
-                                dict(snakemake.params.config), input_files=samples_files)
+                                dict(snakemake.params.config), input_files=samples_files,
+                                subject_sizes=sizes)
     out = Path(snakemake.output.receipt)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(receipt, indent=2, sort_keys=True) + "\n", encoding="utf-8")

@@ -11,32 +11,53 @@ import pandas as pd
 
 from torquelimits.limits import coordinates as jc
 from torquelimits.limits.fit import FittedLimit
+from torquelimits.package import anderson2007
+from torquelimits.package.figures import surface_figure
 from torquelimits.package.provenance import to_jsonable
 
 
+def anderson_cells(grid, reference_body: Mapping[str, float] | None) -> dict[str, np.ndarray] | None:
+    """Anderson 2007 bound at a grid's cell centres for the reference body, or None.
+
+    Returns ``{"upper": (A, V), "lower": (A, V)}`` N m for hinge hips, knees and ankles.
+    """
+    if (not reference_body or grid.kind != jc.HINGE
+            or anderson2007.anatomical_joint(grid.joint) is None):
+        return None
+    ga, gv = np.meshgrid(grid.angle_centres, grid.velocity_centres, indexing="ij")
+    lower, upper = anderson2007.hard_limits(grid.joint, ga, gv, reference_body["mass_kg"],
+                                            reference_body["height_m"])
+    return {"upper": upper, "lower": lower}
+
+
+def share_inside_hard_limit(grid, reference_body: Mapping[str, float] | None) -> float | None:
+    """Share of a grid's data-driven (not filled) cells inside the Anderson bound (Figure 3)."""
+    hard = anderson_cells(grid, reference_body)
+    if hard is None:
+        return None
+    inside = (grid.limits["upper"] <= hard["upper"]) & (grid.limits["lower"] >= hard["lower"])
+    data = ~grid.filled
+    return float(inside[data].mean()) if data.any() else None
+
+
 def write_plots(directory: Path, fitted: Sequence[FittedLimit], coords: pd.DataFrame,
-                plots: Mapping[str, Any]) -> list[str]:
+                plots: Mapping[str, Any], reference_body: Mapping[str, float] | None = None) -> list[str]:
     """Figure-3-style plots: limit surfaces over (angle, velocity), samples as dots.
 
     One PNG per joint side; the surfaces are the (filled) grid values at the cell
     centres, the dots a deterministic subsample of at most ``max_points`` of the
-    motion-capture samples inside the grid range.
+    motion-capture samples inside the grid range; with a reference body (mean subject size),
+    the Anderson 2007 bound of hinge hips, knees and ankles as wireframes.
 
     Returns
     -------
     list of str
         File names written.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     names: list[str] = []
     by_side: dict[tuple[str, str], list[FittedLimit]] = {}
     for item in fitted:
         by_side.setdefault((item.grid.joint, item.grid.side), []).append(item)
-    colours = {"flexion": "tab:red", "extension": "tab:blue", "magnitude": "tab:red"}
     for (joint, side), items in by_side.items():
         grid = items[0].grid
         rows = coords[(coords["model_joint"] == joint) & (coords["side"] == side)]
@@ -46,30 +67,21 @@ def write_plots(directory: Path, fitted: Sequence[FittedLimit], coords: pd.DataF
             pick = np.sort(np.random.default_rng(0).choice(len(inside), plots["max_points"],
                                                            replace=False))
             inside = inside.iloc[pick]
-        ga, gv = np.meshgrid(grid.angle_centres, grid.velocity_centres, indexing="ij")
-        fig = plt.figure(figsize=(6.4, 5.0))
-        ax = fig.add_subplot(projection="3d")
-        ax.scatter(inside["angle"], inside["velocity"], inside["torque"], s=1.5, c="0.3",
-                   alpha=0.35, depthshade=False, label="samples")
-        for item in items:
-            ax.plot_surface(ga, gv, item.grid.limits[item.limit], color=colours[item.action],
-                            alpha=0.45, linewidth=0.2, edgecolor="k", label=f"{item.action} limit")
-        kind = grid.kind
-        ax.set_xlabel("flexion angle (rad)" if kind == jc.HINGE else "|rotation| (rad)")
-        ax.set_ylabel("flexion velocity (rad/s)" if kind == jc.HINGE else "|angular velocity| (rad/s)")
-        ax.set_zlabel("torque (N m)" if kind == jc.HINGE else "|torque| (N m)")
-        ax.set_title(f"{joint} ({side})")
-        ax.legend(loc="upper left", fontsize=7)
+        surfaces = {item.limit: item.grid.limits[item.limit] for item in items}
+        labels = {item.limit: f"{item.action} limit" for item in items}
         name = f"{joint}_{side}.png"
-        fig.savefig(directory / name, dpi=plots["dpi"], metadata={"Software": None})
-        plt.close(fig)
+        surface_figure(directory / name, f"{joint} ({side})", grid.angle_centres,
+                       grid.velocity_centres, surfaces, labels,
+                       {c: inside[c].to_numpy() for c in ("angle", "velocity", "torque")},
+                       anderson_cells(grid, reference_body), grid.kind, plots["dpi"])
         names.append(name)
     return names
 
 
 def model_card(name: str, version: str, fitted: Sequence[FittedLimit], coords: pd.DataFrame,
                limits: Mapping[str, Any], full_config: Mapping[str, Any],
-               inputs: Mapping[str, Any], hinge_axes: pd.DataFrame) -> str:
+               inputs: Mapping[str, Any], hinge_axes: pd.DataFrame,
+               reference_body: Mapping[str, float] | None = None) -> str:
     """Text of ``MODEL_CARD.md``."""
     corpora = sorted(coords["corpus"].unique())
     n_clips = coords[["corpus", "clip"]].drop_duplicates().shape[0]
@@ -110,6 +122,26 @@ def model_card(name: str, version: str, fitted: Sequence[FittedLimit], coords: p
               f"{item.summary['n_cells_filled']} of {item.summary['n_cells']} cells empty, "
               "filled from the nearest non-empty cell"
               for item in fitted]
+    lines += ["", "## Anderson et al. 2007 hard limit", ""]
+    if reference_body:
+        lines += [f"Maximum voluntary active torque of young men (Anderson, Madigan and Nussbaum 2007, "
+                  f"J. Biomech. 40:3105, Table 3) for the subjects' mean body, "
+                  f"{reference_body['mass_kg']:.1f} kg and {reference_body['height_m']:.2f} m; "
+                  "share of each joint's data-driven (not filled) cells whose limits lie inside it "
+                  "(as in Figure 3 of Xie et al. 2023):"]
+        seen = set()
+        for item in fitted:
+            key = (item.grid.joint, item.grid.side)
+            if key in seen:
+                continue
+            seen.add(key)
+            share = share_inside_hard_limit(item.grid, reference_body)
+            lines.append(f"- {item.grid.joint} {item.grid.side}: "
+                         + ("not covered by the model (Anderson gives hip, knee and ankle "
+                            "flexion/extension of hinge joints only)" if share is None
+                            else f"{share:.0%} of cells inside"))
+    else:
+        lines.append("- not computed: the subjects' body sizes were not given to the package step.")
     lines += ["", "## Known limits",
               "- Limits are what the corpus shows, not maximal voluntary strength: motions that "
               "never demand high effort give low limits.",

@@ -12,6 +12,7 @@ import numpy as np
 import pandas as pd
 
 
+
 def corpus_content_hash(manifests: Sequence[pd.DataFrame]) -> str:
     """SHA-256 over the sorted (clip_id, sha256) pairs of the input corpora.
 
@@ -36,15 +37,6 @@ def corpus_content_hash(manifests: Sequence[pd.DataFrame]) -> str:
     digest = hashlib.sha256()
     for clip_id, sha in sorted(set(pairs)):
         digest.update(f"{clip_id}\t{sha}\n".encode())
-    return digest.hexdigest()
-
-
-def file_sha256(path: Path) -> str:
-    """Hex SHA-256 of a file's bytes."""
-    digest = hashlib.sha256()
-    with open(path, "rb") as handle:
-        for chunk in iter(lambda: handle.read(1 << 20), b""):
-            digest.update(chunk)
     return digest.hexdigest()
 
 

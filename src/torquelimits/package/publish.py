@@ -31,7 +31,9 @@ from torquelimits.limits import coordinates as jc
 from torquelimits.limits import grids as lg
 from torquelimits.limits.fit import FittedLimit, fit_limit_models, resolve_limits_config
 from torquelimits.package.card import model_card, write_plots
-from torquelimits.package.provenance import corpus_content_hash, file_sha256, git_state, library_versions, to_jsonable
+from torquelimits.package.normalised import write_consumer_files
+from torquelimits.package.integrity import PackageIntegrityError, file_sha256, verify_files
+from torquelimits.package.provenance import corpus_content_hash, git_state, library_versions, to_jsonable
 
 PACKAGE_FORMAT = 1
 IDENTITY_EXCLUDED = ("created_at", "git", "versions")
@@ -45,15 +47,12 @@ class PackageVersionConflict(PackageError):
     """The version exists with different content."""
 
 
-class PackageIntegrityError(PackageError):
-    """A package's files do not match its manifest."""
-
-
 def write_package(directory: Path, fitted: Sequence[FittedLimit], coords: pd.DataFrame, *,
                   name: str, version: str, limits: Mapping[str, Any],
                   full_config: Mapping[str, Any], inputs: Mapping[str, Any],
                   row_counts: Mapping[str, int], hinge_axes: pd.DataFrame,
-                  created_at: str | None = None, git: Mapping[str, Any] | None = None) -> dict:
+                  created_at: str | None = None, git: Mapping[str, Any] | None = None,
+                  subject_sizes: pd.DataFrame | None = None) -> dict:
     """Write every package file into an existing empty directory.
 
     Parameters
@@ -74,6 +73,9 @@ def write_package(directory: Path, fitted: Sequence[FittedLimit], coords: pd.Dat
         ISO time; now (UTC) by default.
     git : mapping, optional
         ``{"commit": ..., "dirty": ...}``; read from the working tree by default.
+    subject_sizes : DataFrame, optional
+        ``corpus, subject, mass_kg, height_m``: adds the normalised limits and the
+        Anderson 2007 bound (plots, model card).
 
     Returns
     -------
@@ -89,11 +91,15 @@ def write_package(directory: Path, fitted: Sequence[FittedLimit], coords: pd.Dat
     grids.to_parquet(directory / "grids.parquet", index=False)
     summary = pd.DataFrame([item.summary | {"onnx_file": item.filename} for item in fitted])
     summary.to_parquet(directory / "samples_summary.parquet", index=False)
-    plot_files = write_plots(directory, fitted, coords, limits["plots"])
+    consumer_files, consumer_manifest = write_consumer_files(directory, fitted, coords, limits,
+                                                             subject_sizes)
+    reference_body = (consumer_manifest.get("normalisation") or {}).get("reference_body")
+    plot_files = write_plots(directory, fitted, coords, limits["plots"], reference_body)
     (directory / "MODEL_CARD.md").write_text(
-        model_card(name, version, fitted, coords, limits, full_config, inputs, hinge_axes),
+        model_card(name, version, fitted, coords, limits, full_config, inputs, hinge_axes,
+                   reference_body),
         encoding="utf-8")
-    files = sorted([item.filename for item in fitted] + plot_files
+    files = sorted([item.filename for item in fitted] + plot_files + consumer_files
                    + ["grids.parquet", "samples_summary.parquet", "MODEL_CARD.md"])
     manifest = {
         "format": PACKAGE_FORMAT, "name": name, "version": version,
@@ -105,6 +111,7 @@ def write_package(directory: Path, fitted: Sequence[FittedLimit], coords: pd.Dat
         "files": {f: file_sha256(directory / f) for f in files},
         "versions": library_versions(),
         "git": dict(git) if git is not None else git_state(),
+        **consumer_manifest,
     }
     (directory / "manifest.json").write_text(
         json.dumps(to_jsonable(manifest), indent=2, sort_keys=True) + "\n", encoding="utf-8")
@@ -133,20 +140,7 @@ def verify_package(directory: Path) -> dict[str, Any]:
     PackageIntegrityError
         Missing manifest, missing or extra files, or a hash mismatch.
     """
-    directory = Path(directory)
-    manifest_path = directory / "manifest.json"
-    if not manifest_path.is_file():
-        raise PackageIntegrityError(f"{directory}: no manifest.json")
-    manifest = json.loads(manifest_path.read_text(encoding="utf-8"))
-    listed = set(manifest.get("files", {}))
-    present = {p.name for p in directory.iterdir() if p.is_file()} - {"manifest.json"}
-    problems = [f"missing {f}" for f in sorted(listed - present)]
-    problems += [f"not in manifest: {f}" for f in sorted(present - listed)]
-    problems += [f"hash mismatch: {f}" for f in sorted(listed & present)
-                 if file_sha256(directory / f) != manifest["files"][f]]
-    if problems:
-        raise PackageIntegrityError(f"{directory}: " + "; ".join(problems))
-    return manifest
+    return verify_files(directory)
 
 
 def publish_directory(staging: Path, destination: Path) -> str:
@@ -196,7 +190,8 @@ def build_and_publish(samples: pd.DataFrame, corpus_manifests: Sequence[pd.DataF
                       limits_config: Mapping[str, Any] | None, full_config: Mapping[str, Any], *,
                       models_root: Path | None = None,
                       input_files: Iterable[Path] = (), created_at: str | None = None,
-                      git: Mapping[str, Any] | None = None) -> dict[str, Any]:
+                      git: Mapping[str, Any] | None = None,
+                      subject_sizes: pd.DataFrame | None = None) -> dict[str, Any]:
     """Whole issue-5 stage: samples -> coordinates -> grids -> networks -> package.
 
     Parameters
@@ -216,6 +211,8 @@ def build_and_publish(samples: pd.DataFrame, corpus_manifests: Sequence[pd.DataF
         Samples files, hashed into the manifest's ``inputs``.
     created_at, git : optional
         Override provenance (tests).
+    subject_sizes : DataFrame, optional
+        Body size per subject (see :func:`write_package`).
 
     Returns
     -------
@@ -248,7 +245,7 @@ def build_and_publish(samples: pd.DataFrame, corpus_manifests: Sequence[pd.DataF
     try:
         write_package(staging, fitted, coords, name=name, version=version, limits=limits,
                       full_config=full_config, inputs=inputs, row_counts=counts,
-                      hinge_axes=axes, created_at=created_at, git=git)
+                      hinge_axes=axes, created_at=created_at, git=git, subject_sizes=subject_sizes)
         status = publish_directory(staging, destination)
     finally:
         shutil.rmtree(staging, ignore_errors=True)

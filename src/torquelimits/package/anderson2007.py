@@ -1,0 +1,175 @@
+"""Maximum voluntary joint torque of Anderson, Madigan and Nussbaum (2007): the "hard limit".
+
+Anderson, D. E., Madigan, M. L., Nussbaum, M. A. (2007). Maximum voluntary joint torque as a
+function of joint angle and angular velocity: model development and application to the lower
+limb. J. Biomech. 40(14):3105-3113. Active torque of one exertion direction (hip, knee, ankle;
+flexion or extension), Table 3 coefficients shipped in ``data/anderson2007_young.csv``:
+
+    T = C1 m g h cos(C2 (theta - C3)) f(w),   clamped at 0,
+    f(w >= 0) = (2 C4 C5 + w (C5 - 3 C4)) / (2 C4 C5 + w (2 C5 - 4 C4))            (concentric)
+    f(w < 0)  = (2 C4 C5 - w (C5 - 3 C4)) / (2 C4 C5 - w (2 C5 - 4 C4)) (1 - C6 w)  (eccentric)
+
+with theta in Anderson's angle (hip flexion, knee flexion, ankle dorsiflexion positive, 0 at
+the anatomical neutral), w > 0 when the joint moves in the direction of the exertion, m body
+mass (kg), h height (m), g = 9.81 m/s^2. Anderson measured up to about 2-2.6 rad/s concentric
+and 1-1.3 rad/s eccentric; beyond that the model extrapolates.
+
+Mapping onto the project's hinge coordinates (``limits.coordinates.SIGN_CONVENTION``: angle 0
+at the rest pose, positive = the joint's "flexion" side, velocity d(angle)/dt, torque positive
+in that direction): ``theta_A = s * angle`` with the sign ``s`` of :data:`JOINT_MAPPING`; the
+project's positive torque direction is Anderson's ``flexion`` exertion when ``s = +1`` and
+``extension`` when ``s = -1``. Then
+
+    upper(angle, velocity) = + T_positive_direction(s * angle, w = +velocity)
+    lower(angle, velocity) = - T_negative_direction(s * angle, w = -velocity)
+
+(a torque in the positive direction is concentric while the angle grows). The ankle's sign is
+-1: the project orients a hinge so that its larger excursion is positive, which at the ankle is
+plantarflexion (gait: about 20 degrees plantarflexion against 10 degrees dorsiflexion), while
+Anderson's positive ankle angle is dorsiflexion. Passive torques are not part of the bound.
+Only numpy: this module is used by the consumer loader.
+"""
+from __future__ import annotations
+
+import csv
+from dataclasses import dataclass
+from importlib import resources
+
+import numpy as np
+
+GRAVITY = 9.81
+COEFFICIENT_FILE = "anderson2007_young.csv"
+SEXES = ("male", "female")
+
+
+class AndersonError(ValueError):
+    """Unknown joint, direction or sex, or a bad body size."""
+
+
+@dataclass(frozen=True)
+class Coefficients:
+    """Table 3 coefficients of one exertion (C1 dimensionless, C2 1/rad, C3 rad, C4, C5 rad/s,
+    C6 s/rad)."""
+
+    joint: str
+    direction: str
+    sex: str
+    c1: float
+    c2: float
+    c3: float
+    c4: float
+    c5: float
+    c6: float
+
+
+@dataclass(frozen=True)
+class JointMapping:
+    """Anderson angle = ``sign`` * project hinge angle (rad)."""
+
+    anderson_joint: str
+    sign: int
+
+
+#: The project's hinge joints with an Anderson model, keyed by anatomical joint name.
+JOINT_MAPPING: dict[str, JointMapping] = {
+    "hip": JointMapping("hip", +1),
+    "knee": JointMapping("knee", +1),
+    "ankle": JointMapping("ankle", -1),
+}
+
+
+def read_coefficients() -> dict[tuple[str, str, str], Coefficients]:
+    """Young-adult coefficients keyed by (joint, direction, sex)."""
+    text = resources.files("torquelimits.package").joinpath("data", COEFFICIENT_FILE).read_text()
+    rows = csv.DictReader(line for line in text.splitlines() if not line.startswith("#"))
+    table = {}
+    for row in rows:
+        values = [float(row[f"C{k}"]) for k in range(1, 7)]
+        table[(row["joint"], row["direction"], row["sex"])] = Coefficients(
+            row["joint"], row["direction"], row["sex"], *values)
+    return table
+
+
+_TABLE: dict[tuple[str, str, str], Coefficients] | None = None
+
+
+def coefficients(joint: str, direction: str, sex: str = "male") -> Coefficients:
+    """Coefficients of one exertion (``direction`` ``"flexion"`` or ``"extension"``)."""
+    global _TABLE
+    if _TABLE is None:
+        _TABLE = read_coefficients()
+    key = (joint, direction, sex)
+    if key not in _TABLE:
+        raise AndersonError(f"Anderson 2007 has no {sex} {joint} {direction}; known: "
+                            f"{sorted(set(k[0] for k in _TABLE))} x flexion/extension x {SEXES}")
+    return _TABLE[key]
+
+
+def velocity_factor(c: Coefficients, w: np.ndarray) -> np.ndarray:
+    """Torque-velocity factor f(w) (1 at w = 0), w rad/s positive concentric."""
+    w = np.asarray(w, dtype=float)
+    two_c4c5 = 2.0 * c.c4 * c.c5
+    concentric = (two_c4c5 + w * (c.c5 - 3 * c.c4)) / (two_c4c5 + w * (2 * c.c5 - 4 * c.c4))
+    eccentric = ((two_c4c5 - w * (c.c5 - 3 * c.c4)) / (two_c4c5 - w * (2 * c.c5 - 4 * c.c4))
+                 * (1.0 - c.c6 * w))
+    return np.where(w >= 0.0, concentric, eccentric)
+
+
+def active_torque(c: Coefficients, theta: np.ndarray, w: np.ndarray, mass: float,
+                  height: float) -> np.ndarray:
+    """Maximum voluntary active torque of one exertion, N m (>= 0).
+
+    Parameters
+    ----------
+    c : Coefficients
+    theta : (N,) ndarray, rad, Anderson's angle
+    w : (N,) ndarray, rad/s, positive when moving in the exertion's direction
+    mass : float, kg
+    height : float, m
+    """
+    if not (mass > 0 and height > 0):
+        raise AndersonError(f"body mass {mass} kg and height {height} m must be positive")
+    theta = np.asarray(theta, dtype=float)
+    torque = c.c1 * mass * GRAVITY * height * np.cos(c.c2 * (theta - c.c3)) * velocity_factor(c, w)
+    return np.maximum(torque, 0.0)
+
+
+def anatomical_joint(name: str) -> str | None:
+    """The Anderson joint of a package joint name (``knee``, ``knee_left``, ``left_knee``), or None."""
+    parts = set(str(name).lower().replace("-", "_").split("_"))
+    found = [j for j in JOINT_MAPPING if j in parts]
+    return found[0] if len(found) == 1 else None
+
+
+def hard_limits(joint: str, angle: np.ndarray, velocity: np.ndarray, mass: float, height: float,
+                sex: str = "male") -> tuple[np.ndarray, np.ndarray]:
+    """Anderson bound in the project's hinge coordinates.
+
+    Parameters
+    ----------
+    joint : str
+        ``hip``, ``knee`` or ``ankle``, or a package joint name containing one of them.
+    angle : (N,) ndarray, rad, project hinge angle
+    velocity : (N,) ndarray, rad/s, d(angle)/dt
+    mass : float, kg
+    height : float, m
+    sex : {"male", "female"}
+
+    Returns
+    -------
+    lower : (N,) ndarray, N m, <= 0 (maximal torque in the negative direction, signed)
+    upper : (N,) ndarray, N m, >= 0
+    """
+    anatomical = anatomical_joint(joint)
+    if anatomical is None:
+        raise AndersonError(f"joint {joint!r}: Anderson 2007 covers only {sorted(JOINT_MAPPING)}")
+    mapping = JOINT_MAPPING[anatomical]
+    positive, negative = (("flexion", "extension") if mapping.sign > 0 else ("extension", "flexion"))
+    theta = mapping.sign * np.asarray(angle, dtype=float)
+    velocity = np.asarray(velocity, dtype=float)
+    upper = active_torque(coefficients(mapping.anderson_joint, positive, sex), theta, velocity,
+                          mass, height)
+    lower = -active_torque(coefficients(mapping.anderson_joint, negative, sex), theta, -velocity,
+                           mass, height)
+    return lower, upper
+

@@ -1,0 +1,242 @@
+"""``torquelimits`` command line: info, verify, check and plot a published package.
+
+Exit status: 0 success; 1 a check failed (verify mismatch, ``--fail-over`` exceeded); 2 bad
+input (unreadable package or torque file, unknown joint), with the file, column and row named.
+numpy, pyarrow and onnxruntime only, except the plots (matplotlib).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from torquelimits.package.check import TorqueFileError, check_file, format_results
+from torquelimits.package.integrity import PackageIntegrityError, verify_files
+from torquelimits.package.load import LimitsError, TorqueLimits, load
+
+SAMPLES_FILE = "plot_samples.parquet"
+
+
+def _progress(message: str) -> None:
+    print(message, file=sys.stderr, flush=True)
+
+
+def _body_args(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--body-mass", type=float, help="target body mass, kg (with --height): "
+                        "rescale the normalised limits to this body")
+    parser.add_argument("--height", type=float, help="target body height, m")
+
+
+def cmd_info(args: argparse.Namespace) -> int:
+    limits = load(args.package, args.body_mass, args.height)
+    m = limits.manifest
+    data = m.get("data") or {}
+    print(f"package   {m.get('name')} {m.get('version')} (format {m.get('format')}, created "
+          f"{m.get('created_at')}, git {(m.get('git') or {}).get('commit')})")
+    corpora = data.get("corpora") or [c.get("name") for c in (m.get("config") or {}).get("corpora", [])]
+    print(f"data      corpora {', '.join(map(str, corpora))}; clips {data.get('clips', '?')}, "
+          f"frames {data.get('frames', '?')}, subjects {data.get('subjects', '?')}; "
+          f"rows used {(m.get('row_counts') or {}).get('rows_kept', '?')}")
+    body = limits.body()
+    if limits.scaling:
+        print(f"scaling   {limits.scaling['rule']} with {limits.scaling['body_mass_kg']:g} kg, "
+              f"{limits.scaling['height_m']:g} m")
+    elif body:
+        print(f"bodies    reference (mean of subjects) {body['mass_kg']:.1f} kg, {body['height_m']:.2f} m; "
+              f"normalised limits in {(m.get('normalisation') or {}).get('unit')}")
+    print(f"{'joint':<16} {'kind':<6} {'angle range rad':>17} {'velocity rad/s':>17} "
+          f"{'upper N m':>19} {'lower N m':>19}  filled cells")
+    for joint in limits.joints:
+        grid = limits.grid(joint)
+        lower = ("" if grid.lower is None else f"{np.min(grid.lower):8.1f} .. {np.max(grid.lower):7.1f}")
+        print(f"{joint:<16} {limits.kind(joint):<6} "
+              f"{grid.angle_edges[0]:7.2f} .. {grid.angle_edges[-1]:6.2f} "
+              f"{grid.velocity_edges[0]:7.2f} .. {grid.velocity_edges[-1]:6.2f} "
+              f"{np.min(grid.upper):8.1f} .. {np.max(grid.upper):7.1f} {lower:>19}  "
+              f"{int(grid.filled.sum())}/{grid.filled.size}")
+    print(f"conventions: {limits.conventions['sign_convention']}")
+    return 0
+
+
+def verify_onnx(limits: TorqueLimits, tolerance_nm: float = 1e-3) -> list[str]:
+    """Evaluate every ONNX model at its grid's cell centres; compare with the recorded fit error.
+
+    The package records, per model, the largest |network - grid| over the cell centres
+    (``fit_max_abs_grid_nm``); a changed weight or grid changes it. Returns the problems found.
+    """
+    problems = []
+    for k, joint in enumerate(limits.joints, start=1):
+        _progress(f"[{k}/{len(limits.joints)}] {joint}")
+        grid = limits.grid(joint)
+        ga, gv = np.meshgrid(grid.angle_centres, grid.velocity_centres, indexing="ij")
+        for limit, row in limits.summary(joint).items():
+            values = grid.upper if limit == "upper" else grid.lower
+            try:
+                predicted = limits.upper(joint, ga, gv) if limit == "upper" else limits.lower(joint, ga, gv)
+            except PackageIntegrityError as error:
+                problems.append(str(error))
+                continue
+            worst = float(np.max(np.abs(predicted - values)))
+            recorded = float(row["fit_max_abs_grid_nm"])
+            if not abs(worst - recorded) <= tolerance_nm + 1e-6 * abs(recorded):
+                problems.append(f"{limits.path / row['onnx_file']}: ONNX differs from grids.parquet by up "
+                                f"to {worst:.4f} N m where the package records {recorded:.4f} N m")
+            meta = limits._session(row["onnx_file"]).get_modelmeta().custom_metadata_map
+            expected = {"joint": row["joint"], "side": row["side"], "limit": limit}
+            wrong = {k: meta.get(k) for k, v in expected.items() if meta.get(k) != str(v)}
+            if wrong:
+                problems.append(f"{limits.path / row['onnx_file']}: metadata {wrong} but "
+                                f"samples_summary.parquet says {expected}")
+    return problems
+
+
+def cmd_verify(args: argparse.Namespace) -> int:
+    try:
+        manifest = verify_files(Path(args.package))
+    except PackageIntegrityError as error:
+        print(f"FAIL hashes: {error}")
+        return 1
+    print(f"ok   hashes: {len(manifest['files'])} files match manifest.json")
+    problems = verify_onnx(TorqueLimits(Path(args.package), manifest))
+    for problem in problems:
+        print(f"FAIL onnx: {problem}")
+    if problems:
+        return 1
+    print("ok   onnx: every model reproduces its grid's recorded fit")
+    return 0
+
+
+def _joint_map(items: Sequence[str]) -> dict[str, str]:
+    mapping = {}
+    for item in items:
+        for pair in item.split(","):
+            if "=" not in pair:
+                raise TorqueFileError(f"--joint-map {pair!r}: expected FILE_NAME=PACKAGE_NAME")
+            source, target = pair.split("=", 1)
+            mapping[source.strip()] = target.strip()
+    return mapping
+
+
+def cmd_check(args: argparse.Namespace) -> int:
+    limits = load(args.package, args.body_mass, args.height)
+    results = check_file(limits, Path(args.torques), _joint_map(args.joint_map), args.sex, _progress)
+    body = limits.body()
+    label = "time (s)"
+    print(f"{Path(args.torques)} against {limits.manifest.get('name')} {limits.manifest.get('version')}"
+          + (f"; hard limit: Anderson 2007 {args.sex}, {body['mass_kg']:.1f} kg, {body['height_m']:.2f} m"
+             if body else ""))
+    print(format_results(results, "t"))
+    if args.json:
+        Path(args.json).write_text(json.dumps([{k: v for k, v in vars(r).items() if k != "series"}
+                                               for r in results], indent=2) + "\n")
+    if not args.no_plots:
+        out = Path(args.plots) if args.plots else Path(args.torques).with_suffix("").parent / (
+            Path(args.torques).stem + "_check")
+        try:
+            from torquelimits.package.figures import band_figure
+
+            out.mkdir(parents=True, exist_ok=True)
+            for r in results:
+                s = r.series
+                band_figure(out / f"{r.joint}.png", f"{r.joint}: {r.outside_data:.1%} outside the range",
+                            s["time"], s["torque"], s["upper"], s["lower"], s.get("hard_upper"),
+                            s.get("hard_lower"), label)
+            print(f"plots: {out}/<joint>.png")
+        except ImportError as error:
+            print(f"no plots: {error}", file=sys.stderr)
+    if args.fail_over is not None:
+        over = [r.joint for r in results if r.outside_data > args.fail_over]
+        if over:
+            print(f"FAIL: outside the range in more than {args.fail_over:.2%} of frames: {', '.join(over)}")
+            return 1
+    return 0
+
+
+def cmd_plot(args: argparse.Namespace) -> int:
+    from torquelimits.package.figures import surface_figure
+
+    limits = load(args.package, args.body_mass, args.height)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    samples = None
+    if SAMPLES_FILE in limits.manifest["files"]:
+        import pyarrow.parquet as pq
+
+        table = pq.read_table(limits.path / SAMPLES_FILE)
+        samples = {c: table.column(c).to_numpy(zero_copy_only=False) for c in table.column_names}
+    else:
+        print(f"note: the package has no {SAMPLES_FILE}; surfaces only", file=sys.stderr)
+    for k, joint in enumerate(limits.joints, start=1):
+        _progress(f"[{k}/{len(limits.joints)}] {joint}")
+        grid = limits.grid(joint)
+        surfaces = {"upper": grid.upper} | ({} if grid.lower is None else {"lower": grid.lower})
+        hinge = grid.kind == "hinge"
+        labels = {"upper": "flexion limit" if hinge else "magnitude limit", "lower": "extension limit"}
+        ga, gv = np.meshgrid(grid.angle_centres, grid.velocity_centres, indexing="ij")
+        hard = limits.hard_limits(joint, ga, gv, sex=args.sex)
+        dots = None
+        if samples is not None:
+            sel = samples["joint_name"] == joint
+            torque = (samples["torque_normalised"][sel] * limits.scaling["factor_kg_m"]
+                      if limits.scaling else samples["torque"][sel])
+            dots = {"angle": samples["angle"][sel], "velocity": samples["velocity"][sel], "torque": torque}
+        surface_figure(out / f"{joint}.png", joint, grid.angle_centres, grid.velocity_centres,
+                       surfaces, labels, dots,
+                       None if hard is None else {"upper": hard[1], "lower": hard[0]}, grid.kind)
+    print(f"plots: {out}/<joint>.png ({len(limits.joints)} joints)")
+    return 0
+
+
+def parser() -> argparse.ArgumentParser:
+    """The argument parser of ``torquelimits``."""
+    top = argparse.ArgumentParser(prog="torquelimits", description=__doc__.split("\n")[0])
+    sub = top.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("info", help="version, corpora, joints, ranges, conventions")
+    p.add_argument("package")
+    _body_args(p)
+    p.set_defaults(func=cmd_info)
+    p = sub.add_parser("verify", help="recheck every hash and the ONNX files against the grids")
+    p.add_argument("package")
+    p.set_defaults(func=cmd_verify)
+    p = sub.add_parser("check", help="how often a torque trajectory leaves the human range",
+                       description="TORQUES: Parquet or CSV, one row per frame and joint, columns "
+                       "joint, angle (rad), velocity (rad/s), torque (N m; hinge signed, positive = "
+                       "flexion; ball joints: magnitude), optional time (s) or frame.")
+    p.add_argument("package")
+    p.add_argument("torques")
+    p.add_argument("--joint-map", action="append", default=[], metavar="FILE=PACKAGE[,...]",
+                   help="rename the file's joints onto the package's (repeatable)")
+    p.add_argument("--sex", choices=("male", "female"), default="male",
+                   help="Anderson 2007 young-adult cohort for the hard limit")
+    p.add_argument("--plots", help="folder for one PNG per joint (default: <TORQUES>_check/)")
+    p.add_argument("--no-plots", action="store_true")
+    p.add_argument("--json", help="also write the results as JSON here")
+    p.add_argument("--fail-over", type=float, metavar="FRACTION",
+                   help="exit 1 when any joint is outside the range in more than FRACTION of its frames")
+    _body_args(p)
+    p.set_defaults(func=cmd_check)
+    p = sub.add_parser("plot", help="Figure-3 limit surfaces of every joint, samples included")
+    p.add_argument("package")
+    p.add_argument("--out", default="torquelimits_plots")
+    p.add_argument("--sex", choices=("male", "female"), default="male")
+    _body_args(p)
+    p.set_defaults(func=cmd_plot)
+    return top
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``torquelimits`` command."""
+    args = parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except (PackageIntegrityError, TorqueFileError, LimitsError, ImportError) as error:
+        print(f"torquelimits {args.command}: {error}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

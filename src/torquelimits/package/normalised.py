@@ -1,0 +1,158 @@
+"""Package files for consumers: limits normalised by body size, plot samples, data summary.
+
+Normalisation divides each sample's torque by its subject's mass x height (N m/(kg m)) before
+binning, with the absolute grid's ranges and rule, so the normalised grid is the limit of a
+body of 1 kg and 1 m; ``torquelimits.load(path, body_mass, height)`` multiplies it back. The
+choice of mass x height over mass alone is argued in docs/decisions.md ("Consumer").
+"""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+import pandas as pd
+
+from torquelimits.limits import grids as lg
+from torquelimits.limits.fit import FittedLimit
+from torquelimits.package.load import NORMALISED_GRIDS, NORMALISED_UNIT, joint_key
+
+PLOT_SAMPLES = "plot_samples.parquet"
+SIZE_COLUMNS = ("corpus", "subject", "mass_kg", "height_m")
+
+
+class NormalisationError(ValueError):
+    """Subjects without a body size, or a bad size table."""
+
+
+def subject_sizes(body_tables: Mapping[str, pd.DataFrame]) -> pd.DataFrame:
+    """Mass and height per (corpus, subject) from the body stage's segment tables.
+
+    Parameters
+    ----------
+    body_tables : mapping corpus -> DataFrame
+        ``body/segments.parquet`` tables (columns ``subject``, ``total_mass`` kg, ``height`` m).
+
+    Returns
+    -------
+    DataFrame
+        Columns :data:`SIZE_COLUMNS`.
+    """
+    parts = []
+    for corpus, table in body_tables.items():
+        missing = {"subject", "total_mass", "height"} - set(table.columns)
+        if missing:
+            raise NormalisationError(f"body table of corpus {corpus!r} lacks columns {sorted(missing)}")
+        first = table.groupby("subject", sort=True)[["total_mass", "height"]].first().reset_index()
+        parts.append(pd.DataFrame({"corpus": corpus, "subject": first["subject"].astype(str),
+                                   "mass_kg": first["total_mass"].astype(float),
+                                   "height_m": first["height"].astype(float)}))
+    return pd.concat(parts, ignore_index=True) if parts else pd.DataFrame(columns=list(SIZE_COLUMNS))
+
+
+def _size_factor(coords: pd.DataFrame, sizes: pd.DataFrame) -> np.ndarray:
+    """(N,) mass x height (kg m) of each coordinate row's subject."""
+    keyed = sizes.assign(subject=sizes["subject"].astype(str))
+    merged = coords[["corpus", "subject"]].astype({"subject": str}).merge(
+        keyed, on=["corpus", "subject"], how="left")
+    lacking = merged.loc[merged["mass_kg"].isna(), ["corpus", "subject"]].drop_duplicates()
+    if len(lacking):
+        raise NormalisationError(f"no body mass/height for subjects {lacking.to_dict(orient='records')}")
+    factor = (merged["mass_kg"] * merged["height_m"]).to_numpy(float)
+    if not (factor > 0).all():
+        raise NormalisationError("body mass and height must be positive")
+    return factor
+
+
+def normalised_grid_table(fitted: Sequence[FittedLimit], coords: pd.DataFrame,
+                          sizes: pd.DataFrame, grid_config: Mapping[str, Any]) -> pd.DataFrame:
+    """Grids of torque / (mass x height), same cells and rule as the absolute ones.
+
+    Returns
+    -------
+    DataFrame
+        ``grids.parquet`` schema, ``value`` in N m/(kg m).
+    """
+    rule = lg.GridRule(angle_bins=grid_config["angle_bins"], velocity_bins=grid_config["velocity_bins"],
+                       top_fraction=grid_config["top_fraction"],
+                       count_threshold=grid_config["count_threshold"], top_k=grid_config["top_k"])
+    factor = _size_factor(coords, sizes)
+    tables, seen = [], set()
+    for item in fitted:
+        grid = item.grid
+        if (grid.joint, grid.side) in seen:
+            continue
+        seen.add((grid.joint, grid.side))
+        rows = ((coords["model_joint"] == grid.joint) & (coords["side"] == grid.side)).to_numpy()
+        normalised = lg.build_limit_grid(
+            coords.loc[rows, "angle"].to_numpy(), coords.loc[rows, "velocity"].to_numpy(),
+            coords.loc[rows, "torque"].to_numpy() / factor[rows], joint=grid.joint, side=grid.side,
+            kind=grid.kind, rule=rule, angle_range=(grid.angle_edges[0], grid.angle_edges[-1]),
+            velocity_range=(grid.velocity_edges[0], grid.velocity_edges[-1]))
+        tables.append(lg.grid_table(normalised))
+    return pd.concat(tables, ignore_index=True)
+
+
+def plot_sample_table(fitted: Sequence[FittedLimit], coords: pd.DataFrame, sizes: pd.DataFrame | None,
+                      max_points: int) -> pd.DataFrame:
+    """The dots of the package's surface plots: at most ``max_points`` samples per joint side
+    inside its grid range (a seeded subsample, the same as the package PNGs use)."""
+    parts, seen = [], set()
+    factor = _size_factor(coords, sizes) if sizes is not None else None
+    for item in fitted:
+        grid = item.grid
+        if (grid.joint, grid.side) in seen:
+            continue
+        seen.add((grid.joint, grid.side))
+        rows = coords[(coords["model_joint"] == grid.joint) & (coords["side"] == grid.side)]
+        index = rows.index[rows["angle"].between(grid.angle_edges[0], grid.angle_edges[-1])
+                           & rows["velocity"].between(grid.velocity_edges[0], grid.velocity_edges[-1])]
+        if len(index) > max_points:
+            index = index[np.sort(np.random.default_rng(0).choice(len(index), max_points, replace=False))]
+        part = coords.loc[index, ["subject", "angle", "velocity", "torque"]].copy()
+        part.insert(0, "joint_name", joint_key(grid.joint, grid.side))
+        part["subject"] = part["subject"].astype(str)
+        position = coords.index.get_indexer(index)
+        part["torque_normalised"] = (part["torque"].to_numpy() / factor[position]
+                                     if factor is not None else np.nan)
+        parts.append(part)
+    return pd.concat(parts, ignore_index=True)
+
+
+def data_summary(coords: pd.DataFrame) -> dict[str, Any]:
+    """Corpora, clip, frame and subject counts of the samples the limits come from."""
+    return {"corpora": sorted(map(str, coords["corpus"].unique())),
+            "clips": int(coords[["corpus", "clip"]].drop_duplicates().shape[0]),
+            "frames": int(coords[["corpus", "clip", "frame"]].drop_duplicates().shape[0]),
+            "subjects": int(coords[["corpus", "subject"]].drop_duplicates().shape[0])}
+
+
+def write_consumer_files(directory: Path, fitted: Sequence[FittedLimit], coords: pd.DataFrame,
+                         limits: Mapping[str, Any], sizes: pd.DataFrame | None
+                         ) -> tuple[list[str], dict[str, Any]]:
+    """Write ``grids_normalised.parquet`` (when sizes are known) and ``plot_samples.parquet``.
+
+    Returns
+    -------
+    files : list of str
+        Names written.
+    manifest : dict
+        Manifest entries: ``data`` and, with sizes, ``normalisation``.
+    """
+    directory = Path(directory)
+    files = [PLOT_SAMPLES]
+    extra: dict[str, Any] = {"data": data_summary(coords)}
+    if sizes is not None:
+        used = sizes.merge(coords[["corpus", "subject"]].astype({"subject": str}).drop_duplicates(),
+                           on=["corpus", "subject"])
+        normalised_grid_table(fitted, coords, sizes, limits["grid"]).to_parquet(
+            directory / NORMALISED_GRIDS, index=False)
+        files.append(NORMALISED_GRIDS)
+        extra["normalisation"] = {
+            "unit": NORMALISED_UNIT, "rule": "torque / (subject body mass x height), then the grid rule",
+            "reference_body": {"mass_kg": float(used["mass_kg"].mean()),
+                               "height_m": float(used["height_m"].mean())},
+            "subjects": used.sort_values(["corpus", "subject"]).to_dict(orient="records")}
+    plot_sample_table(fitted, coords, sizes, limits["plots"]["max_points"]).to_parquet(
+        directory / PLOT_SAMPLES, index=False)
+    return files, extra

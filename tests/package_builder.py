@@ -1,0 +1,90 @@
+"""A small torque-limit package built by the tests (synthetic samples, few cells and epochs)."""
+from __future__ import annotations
+
+import json
+import runpy
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pandas as pd
+
+SCRIPT = Path(__file__).resolve().parents[1] / "workflow" / "scripts" / "build_limits.py"
+JOINTS = {"knee": {"kind": "hinge", "sides": {"left": "LeftLeg", "right": "RightLeg"}},
+          "hip": {"kind": "ball", "sides": {"left": "LeftUpLeg"}}}
+#: Two subjects of different size: (mass kg, height m) of s01 (clip c1) and s02 (clip c2).
+SUBJECT_SIZES = {"s01": (55.0, 1.60), "s02": (95.0, 1.90)}
+
+
+def small_limits(models_dir: Path, seed: int = 0) -> dict:
+    """Small but complete limits config: few cells and epochs keep the test fast."""
+    return {"package_name": "synthetic", "package_version": "1.0.0", "models_dir": str(models_dir),
+            "joints": JOINTS,
+            "grid": {"angle_bins": 8, "velocity_bins": 6},
+            "training": {"samples_per_cell": 20, "max_epochs": 3, "seed": seed},
+            "plots": {"max_points": 500, "dpi": 50}}
+
+
+def synthetic_samples(n: int = 4000, two_subjects: bool = False) -> pd.DataFrame:
+    """Mirrored knees about +/-x and a hip, with torque rising with flexion.
+
+    With ``two_subjects`` clip c2 belongs to subject s02, and each subject's torques are
+    proportional to its mass x height (:data:`SUBJECT_SIZES`), as dynamics of one motion
+    performed by bodies of two sizes would roughly be.
+    """
+    rng = np.random.default_rng(0)
+    parts = []
+    first = np.arange(n) < n // 2
+    subject = np.where(first, "s01", "s02") if two_subjects else np.full(n, "s01")
+    scale = (np.array([SUBJECT_SIZES[s][0] * SUBJECT_SIZES[s][1] for s in subject]) / (70 * 1.75)
+             if two_subjects else 1.0)
+    for joint, axis in (("LeftLeg", [1.0, 0, 0]), ("RightLeg", [-1.0, 0, 0]),
+                        ("LeftUpLeg", [0.0, 0.6, 0.8])):
+        axis = np.array(axis)
+        flexion = rng.uniform(-0.05, 2.0, n)
+        velocity = rng.normal(0.0, 3.0, n)
+        torque = (40.0 * flexion * (1 - 0.05 * velocity) + rng.normal(0, 10.0, n)) * scale
+        parts.append(pd.DataFrame({
+            "corpus": "synthetic", "clip": np.where(first, "c1", "c2"),
+            "subject": subject, "frame": np.arange(n, dtype=np.int32), "time": np.arange(n) / 120.0,
+            "joint": joint,
+            **{f"rot_{c}": flexion * axis[i] for i, c in enumerate("xyz")},
+            **{f"omega_{c}": velocity * axis[i] for i, c in enumerate("xyz")},
+            **{f"tau_{c}": torque * axis[i] for i, c in enumerate("xyz")},
+            "n_contacts": np.int16(1), "grf_x": 0.0, "grf_y": 0.0, "grf_z": 700.0,
+            "residual_force": 0.0, "residual_moment": 0.0,
+            "qp_status": np.where(np.arange(n) % 50 == 0, "failed", "ok")}))
+    return pd.concat(parts, ignore_index=True)
+
+
+def run_limits_script(tmp: Path, limits: dict, tag: str, bodies: list[str] | None = None) -> dict:
+    """Run workflow/scripts/build_limits.py as Snakemake would, with an injected ``snakemake``."""
+    receipt = tmp / f"receipt_{tag}.json"
+    snakemake = SimpleNamespace(
+        input=SimpleNamespace(samples=[str(tmp / "samples.parquet")],
+                              manifests=[str(tmp / "manifest.parquet")], bodies=bodies or []),
+        params=SimpleNamespace(limits=limits, config={"limits": limits, "body": {"density": 1000}},
+                               corpora=["synthetic"]),
+        output=SimpleNamespace(receipt=str(receipt)), log=[str(tmp / "limits.log")])
+    runpy.run_path(str(SCRIPT), init_globals={"snakemake": snakemake})
+    return json.loads(receipt.read_text())
+
+
+def write_inputs(tmp: Path, samples: pd.DataFrame, with_bodies: bool = False) -> list[str]:
+    """Samples, corpus manifest and (optionally) a body table in ``tmp``; the body files."""
+    samples.to_parquet(tmp / "samples.parquet", index=False)
+    pd.DataFrame({"clip_id": ["c2", "c1"], "path": ["/x/c2.bvh", "/x/c1.bvh"],
+                  "sha256": ["b" * 64, "a" * 64]}).to_parquet(tmp / "manifest.parquet", index=False)
+    if not with_bodies:
+        return []
+    pd.DataFrame([{"subject": s, "segment": seg, "total_mass": m, "height": h}
+                  for s, (m, h) in SUBJECT_SIZES.items() for seg in ("Hips", "LeftLeg")]).to_parquet(
+        tmp / "segments.parquet", index=False)
+    return [str(tmp / "segments.parquet")]
+
+
+def build_small_package(tmp: Path) -> Path:
+    """Publish the two-subject synthetic package with body sizes; its directory."""
+    bodies = write_inputs(tmp, synthetic_samples(two_subjects=True), with_bodies=True)
+    receipt = run_limits_script(tmp, small_limits(tmp / "models"), "small", bodies)
+    return Path(receipt["path"])
