@@ -11,15 +11,20 @@ configfile: "config.yaml"
 validate(config, "workflow/schemas/config.schema.yaml")
 
 
+report: "workflow/report/workflow.rst"
+
+
 include: "workflow/rules/common.smk"
 include: "workflow/rules/demo.smk"
 include: "workflow/rules/corpus.smk"
 include: "workflow/rules/body.smk"
 include: "workflow/rules/dynamics.smk"
 include: "workflow/rules/limits.smk"
+include: "workflow/rules/report.smk"
 
 
 rule all:
     input:
         model_receipt(),
         expand(f"{RESULTS}/{{corpus}}/clip_summary.parquet", corpus=CORPORA),
+        rules.report_figures.output,

@@ -4,7 +4,12 @@ rule body_model:
         manifest=f"{RESULTS}/{{corpus}}/manifest.parquet",
     output:
         table=f"{RESULTS}/{{corpus}}/body/segments.parquet",
-        plots=directory(f"{RESULTS}/{{corpus}}/body/plots"),
+        plots=report(
+            directory(f"{RESULTS}/{{corpus}}/body/plots"),
+            patterns=["{subject}.png"],
+            caption="../report/body.rst",
+            category="2 Body models",
+        ),
     params:
         corpus=lambda w: CORPORA[w.corpus],
         body=config["body"],
