@@ -213,4 +213,4 @@ def test_model_card_reports_the_share_inside_the_hard_limit(small_package):
     assert "Anderson et al. 2007 hard limit" in card
     lines = [line for line in card.splitlines() if line.startswith("- knee left:")]
     assert len(lines) == 1 and "% of cells inside" in lines[0]
-    assert "hip left: not covered" in card
+    assert "hip left: not compared: modelled as a 3-DoF magnitude" in card

@@ -9,10 +9,12 @@ is a no-op, and different content under the same version is refused.
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import pytest
 import yaml
@@ -64,6 +66,84 @@ def test_workflow_publishes_a_complete_verified_package(workflow_run):
     assert (package / "MODEL_CARD.md").is_file()
     summary = pd.read_parquet(workdir / "results" / "demo" / "clip_summary.parquet")
     assert len(summary) == 10 and (summary["frames_failed"] == 0).all()
+
+
+def test_normalised_limits_agree_better_across_the_demo_subjects(workflow_run):
+    """The two demo subjects (58 kg, 1.62 m and 85 kg, 1.85 m) do the same motions: each one's
+    own grids differ less once torques are divided by mass x height (compared at the mean
+    mass x height, in N m) than as absolute torques."""
+    from torquelimits.limits import grids as lg
+    from torquelimits.limits.coordinates import joint_coordinate_table
+    from torquelimits.package.load import joint_key
+    import torquelimits
+
+    workdir, config = workflow_run
+    results = workdir / "results"
+    limits_config = resolve_limits_config(config["limits"])
+    package = torquelimits.load(results / "models" / config["model"]["name"] / config["model"]["version"])
+    samples = pd.concat([pd.read_parquet(p) for p in sorted((results / "demo" / "samples").glob("shard*[0-9].parquet"))])
+    sizes = pd.read_parquet(results / "demo" / "body" / "segments.parquet").groupby("subject")[["total_mass", "height"]].first()
+    assert len(sizes) == 2 and sizes["total_mass"].max() > 1.3 * sizes["total_mass"].min()
+    factor = sizes["total_mass"] * sizes["height"]
+    coords, _, _ = joint_coordinate_table(samples, limits_config["joints"], limits_config["qp_status_used"])
+    g = limits_config["grid"]
+    rule = lg.GridRule(angle_bins=g["angle_bins"], velocity_bins=g["velocity_bins"], top_fraction=g["top_fraction"],
+                       count_threshold=g["count_threshold"], top_k=g["top_k"])
+    total = {"absolute": 0.0, "normalised": 0.0}
+    for (joint, side), rows in coords.groupby(["model_joint", "side"]):
+        pooled = package.grid(joint_key(joint, side))
+        own = {}
+        for subject, subject_rows in rows.groupby("subject"):
+            for kind, scale in (("absolute", 1.0), ("normalised", factor.mean() / factor[subject])):
+                own[subject, kind] = lg.build_limit_grid(
+                    subject_rows["angle"].to_numpy(), subject_rows["velocity"].to_numpy(),
+                    subject_rows["torque"].to_numpy() * scale, joint=joint, side=side, kind=pooled.kind, rule=rule,
+                    angle_range=(pooled.angle_edges[0], pooled.angle_edges[-1]),
+                    velocity_range=(pooled.velocity_edges[0], pooled.velocity_edges[-1]))
+        first, second = sizes.index
+        both = ~own[first, "absolute"].filled & ~own[second, "absolute"].filled
+        gap = {kind: np.mean([np.abs(own[first, kind].limits[limit] - own[second, kind].limits[limit])[both].mean()
+                              for limit in own[first, kind].limits]) for kind in total}
+        assert gap["normalised"] < gap["absolute"], (joint, side, gap)
+        for kind in total:
+            total[kind] += gap[kind]
+    assert total["normalised"] < 0.5 * total["absolute"], total
+
+
+def test_report_is_self_contained_and_shows_every_figure_in_a_browser(workflow_run, tmp_path):
+    import html
+    import shutil
+
+    workdir, config = workflow_run
+    report = tmp_path / "report.html"
+    made = run_workflow(workdir, "--report", str(report))
+    assert made.returncode == 0 and report.is_file(), made.stderr[-3000:]
+    text = report.read_text(encoding="utf-8")
+    assert not re.search(r"""(src|href)=["']https?://""", text), "the report must not load anything from the web"
+    browser = shutil.which("chromium") or shutil.which("chromium-browser")
+    if browser is None:
+        pytest.skip("chromium not installed (Debian: apt-get install -y chromium; .ci/run does it): "
+                    "the report was built but not rendered")
+    probe = (REPO / "tests" / "data" / "report_probe.js").read_text(encoding="utf-8")
+    end = text.rindex("</body>")
+    (tmp_path / "probe.html").write_text(text[:end] + f"<script>{probe}</script>" + text[end:], encoding="utf-8")
+    dom = subprocess.run([browser, "--headless", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage",
+                          "--virtual-time-budget=60000", "--dump-dom", (tmp_path / "probe.html").as_uri()],
+                         capture_output=True, text=True, timeout=180).stdout
+    start = dom.rfind('<pre id="report-probe">')
+    assert start >= 0, "the page did not finish rendering in chromium"
+    found = json.loads(html.unescape(dom[start + len('<pre id="report-probe">'):dom.index("</pre>", start)]))
+    assert not found["errors"], found["errors"]
+    assert found["categories"] == ["1 Corpus", "2 Body models", "3 Dynamics quality", "4 Limit surfaces", "5 Package"]
+    shown = {item["name"].split("/")[-1]: item for items in found["results"].values() for item in items}
+    package = workdir / "results" / "models" / config["model"]["name"] / config["model"]["version"]
+    figures = [name for name in verify_package(package)["files"] if name.endswith(".png")]
+    subjects = pd.read_parquet(workdir / "results" / "demo" / "body" / "segments.parquet")["subject"].unique()
+    for name in figures + [f"{s}.png" for s in subjects] + ["dynamics_quality.png"]:
+        assert name in shown, f"{name} not in the report"
+        assert shown[name]["images"] and min(shown[name]["images"][0]) > 100, f"{name} did not render"
+    for name in ("corpus_summary.html", "package_manifest.html"):
+        assert shown[name]["frames"] == 1, f"{name} not shown"
 
 
 def test_rerun_is_a_no_op_and_changed_content_is_refused(workflow_run):

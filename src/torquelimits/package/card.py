@@ -136,10 +136,14 @@ def model_card(name: str, version: str, fitted: Sequence[FittedLimit], coords: p
                 continue
             seen.add(key)
             share = share_inside_hard_limit(item.grid, reference_body)
-            lines.append(f"- {item.grid.joint} {item.grid.side}: "
-                         + ("not covered by the model (Anderson gives hip, knee and ankle "
-                            "flexion/extension of hinge joints only)" if share is None
-                            else f"{share:.0%} of cells inside"))
+            if share is not None:
+                note = f"{share:.0%} of cells inside"
+            elif anderson2007.anatomical_joint(item.grid.joint) is not None:
+                note = ("not compared: modelled as a 3-DoF magnitude (Anderson bounds flexion and "
+                        "extension; give the joint kind: hinge in limits.joints to compare)")
+            else:
+                note = "no Anderson 2007 model for this joint"
+            lines.append(f"- {item.grid.joint} {item.grid.side}: {note}")
     else:
         lines.append("- not computed: the subjects' body sizes were not given to the package step.")
     lines += ["", "## Known limits",
