@@ -57,14 +57,18 @@ def synthetic_samples(n: int = 4000, two_subjects: bool = False) -> pd.DataFrame
     return pd.concat(parts, ignore_index=True)
 
 
-def run_limits_script(tmp: Path, limits: dict, tag: str, bodies: list[str] | None = None) -> dict:
-    """Run workflow/scripts/build_limits.py as Snakemake would, with an injected ``snakemake``."""
+def run_limits_script(tmp: Path, limits: dict, tag: str, bodies: list[str] | None = None,
+                      **config) -> dict:
+    """Run workflow/scripts/build_limits.py as Snakemake would, with an injected ``snakemake``.
+
+    ``config`` entries are added to the pipeline config (``{"limits": ..., "body": ...}``).
+    """
     receipt = tmp / f"receipt_{tag}.json"
+    config = {"limits": limits, "body": {"density": 1000}, **config}
     snakemake = SimpleNamespace(
         input=SimpleNamespace(samples=[str(tmp / "samples.parquet")],
                               manifests=[str(tmp / "manifest.parquet")], bodies=bodies or []),
-        params=SimpleNamespace(limits=limits, config={"limits": limits, "body": {"density": 1000}},
-                               corpora=["synthetic"]),
+        params=SimpleNamespace(limits=limits, config=config, corpora=["synthetic"]),
         output=SimpleNamespace(receipt=str(receipt)), log=[str(tmp / "limits.log")])
     runpy.run_path(str(SCRIPT), init_globals={"snakemake": snakemake})
     return json.loads(receipt.read_text())

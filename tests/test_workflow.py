@@ -16,9 +16,11 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+import pyarrow.parquet as pq
 import pytest
 import yaml
 
+from torquelimits.core import tables
 from torquelimits.limits.coordinates import parse_joint_config
 from torquelimits.limits.fit import resolve_limits_config
 from torquelimits.package.publish import verify_package
@@ -37,9 +39,9 @@ def run_workflow(workdir: Path, *extra: str) -> subprocess.CompletedProcess:
 def workflow_run(tmp_path_factory):
     workdir = tmp_path_factory.mktemp("workflow")
     config = yaml.safe_load((REPO / "config.yaml").read_text())
-    config["demo"]["duration_s"] = 4.0
-    config["limits"]["training"].update(max_epochs=3, samples_per_cell=20)
-    config["body"]["cache_dir"] = str(workdir / "cache")
+    config.setdefault("demo", {})["duration_s"] = 4.0
+    config.setdefault("limits", {}).setdefault("training", {}).update(max_epochs=3, samples_per_cell=20)
+    config.setdefault("body", {})["cache_dir"] = str(workdir / "cache")
     (workdir / "config.yaml").write_text(yaml.safe_dump(config))
     result = run_workflow(workdir)
     assert result.returncode == 0, result.stderr[-4000:]
@@ -66,6 +68,22 @@ def test_workflow_publishes_a_complete_verified_package(workflow_run):
     assert (package / "MODEL_CARD.md").is_file()
     summary = pd.read_parquet(workdir / "results" / "demo" / "clip_summary.parquet")
     assert len(summary) == 10 and (summary["frames_failed"] == 0).all()
+
+
+def test_every_table_between_stages_matches_its_schema(workflow_run):
+    workdir, _ = workflow_run
+    corpus = workdir / "results" / "demo"
+    samples = sorted(corpus.glob("samples/shard*.parquet"))
+    files = [(tables.MANIFEST, [corpus / "manifest.parquet"]),
+             (tables.REJECTED_CLIPS, [corpus / "rejected_clips.parquet", *corpus.glob("samples/shard*_rejected.parquet")]),
+             (tables.BODY_SEGMENTS, [corpus / "body" / "segments.parquet"]),
+             (tables.SAMPLES, [p for p in samples if p.stem.removeprefix("shard").isdigit()]),
+             (tables.CLIP_SUMMARY, [corpus / "clip_summary.parquet", *corpus.glob("samples/shard*_clips.parquet")]),
+             (tables.ALL_REJECTED, [corpus / "all_rejected_clips.parquet"])]
+    assert sum(len(paths) for _, paths in files) == 1 + 3 + 1 + 2 + 3 + 1
+    for schema, paths in files:
+        for path in paths:
+            assert pq.read_schema(path).remove_metadata().equals(schema), path
 
 
 def test_normalised_limits_agree_better_across_the_demo_subjects(workflow_run):
@@ -165,7 +183,7 @@ def test_rerun_is_a_no_op_and_changed_content_is_refused(workflow_run):
 
 def test_invalid_config_names_the_bad_key(tmp_path):
     config = yaml.safe_load((REPO / "config.yaml").read_text())
-    config["qp"]["solver"] = "cvxpy"
+    config.setdefault("qp", {})["solver"] = "cvxpy"
     (tmp_path / "config.yaml").write_text(yaml.safe_dump(config))
     result = run_workflow(tmp_path, "-n")
     assert result.returncode != 0

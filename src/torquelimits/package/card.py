@@ -13,7 +13,7 @@ from torquelimits.limits import coordinates as jc
 from torquelimits.limits.fit import FittedLimit
 from torquelimits.package import anderson2007
 from torquelimits.package.figures import surface_figure
-from torquelimits.package.provenance import to_jsonable
+from torquelimits.package.provenance import content_config, to_jsonable
 
 
 def anderson_cells(grid, reference_body: Mapping[str, float] | None) -> dict[str, np.ndarray] | None:
@@ -87,7 +87,7 @@ def model_card(name: str, version: str, fitted: Sequence[FittedLimit], coords: p
     n_clips = coords[["corpus", "clip"]].drop_duplicates().shape[0]
     n_frames = coords[["corpus", "clip", "frame"]].drop_duplicates().shape[0]
     subjects = sorted(coords["subject"].astype(str).unique())
-    body = full_config.get("body", "not given in the config")
+    body = content_config(full_config)["body"]
     grid, train = limits["grid"], limits["training"]
     lines = [
         f"# Torque limits `{name}` version {version}", "",
