@@ -74,13 +74,14 @@ def test_every_table_between_stages_matches_its_schema(workflow_run):
     workdir, _ = workflow_run
     corpus = workdir / "results" / "demo"
     samples = sorted(corpus.glob("samples/shard*.parquet"))
-    files = [(tables.MANIFEST, [corpus / "manifest.parquet"]),
-             (tables.REJECTED_CLIPS, [corpus / "rejected_clips.parquet", *corpus.glob("samples/shard*_rejected.parquet")]),
+    files = [(tables.MANIFEST, [corpus / "manifest.parquet", *corpus.glob("motions/shard*_manifest.parquet")]),
+             (tables.INGEST_REJECTED, [corpus / "rejected_clips.parquet", *corpus.glob("motions/shard*_rejected.parquet")]),
+             (tables.REJECTED_CLIPS, [*corpus.glob("samples/shard*_rejected.parquet")]),
              (tables.BODY_SEGMENTS, [corpus / "body" / "segments.parquet"]),
              (tables.SAMPLES, [p for p in samples if p.stem.removeprefix("shard").isdigit()]),
              (tables.CLIP_SUMMARY, [corpus / "clip_summary.parquet", *corpus.glob("samples/shard*_clips.parquet")]),
              (tables.ALL_REJECTED, [corpus / "all_rejected_clips.parquet"])]
-    assert sum(len(paths) for _, paths in files) == 1 + 3 + 1 + 2 + 3 + 1
+    assert sum(len(paths) for _, paths in files) == 3 + 3 + 2 + 1 + 2 + 3 + 1
     for schema, paths in files:
         for path in paths:
             assert pq.read_schema(path).remove_metadata().equals(schema), path

@@ -13,6 +13,7 @@ rule limits:
         limits=config["limits"],
         config=config,
         corpora=list(CORPORA),
+        workflow_dir=WORKFLOW_DIR,  # its git commit goes into the package manifest
     threads: 1
     conda:
         "../../environment.yml"

@@ -21,7 +21,9 @@ import torch
 
 from torquelimits.limits.coordinates import REQUIRED_COLUMNS, parse_joint_config
 from torquelimits.limits.fit import resolve_limits_config
+from torquelimits.core.atomic import write_json
 from torquelimits.package.normalised import subject_sizes
+from torquelimits.package.provenance import git_state
 from torquelimits.package.publish import build_and_publish
 
 
@@ -42,12 +44,13 @@ def main(snakemake) -> None:  # noqa: ANN001 - the object Snakemake injects
     sizes = (subject_sizes({corpus: pd.read_parquet(p, columns=["subject", "total_mass", "height"])
                             for corpus, p in zip(snakemake.params.corpora, bodies, strict=True)})
              if bodies else None)
+    # The checkout that ran the workflow, not the one torquelimits was imported from.
+    workflow_dir = getattr(snakemake.params, "workflow_dir", None)
     receipt = build_and_publish(samples, manifests, dict(snakemake.params.limits),
                                 dict(snakemake.params.config), input_files=samples_files,
+                                git=git_state(Path(workflow_dir)) if workflow_dir else None,
                                 subject_sizes=sizes)
-    out = Path(snakemake.output.receipt)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(receipt, indent=2, sort_keys=True) + "\n", encoding="utf-8")
+    write_json(snakemake.output.receipt, receipt)
     logging.info("limits from %d samples rows: %s", len(samples), json.dumps(receipt, sort_keys=True))
 
 

@@ -17,6 +17,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import pandas as pd  # noqa: E402
 
+from torquelimits.core.atomic import atomic_directory, atomic_path, write_text  # noqa: E402
+
 logging.basicConfig(filename=snakemake.log[0], level=logging.INFO, format="%(asctime)s %(message)s")
 
 
@@ -41,9 +43,8 @@ overview = pd.DataFrame([{"corpus": c, "clips in manifest": len(m), "clips with 
                           "frames": int(s["frames"].sum()) if len(s) else 0, "rejected clips": len(r)}
                          for c, m, s, r in zip(corpora, manifests, summaries, rejected)])
 rejected_all = pd.concat(rejected, ignore_index=True) if rejected else pd.DataFrame()
-Path(snakemake.output.corpus).write_text(page("Corpus summary", [
-    table_html(overview, "Clips and frames"), table_html(rejected_all, "Rejected clips and reasons")]),
-    encoding="utf-8")
+write_text(snakemake.output.corpus, page("Corpus summary", [
+    table_html(overview, "Clips and frames"), table_html(rejected_all, "Rejected clips and reasons")]))
 
 # Dynamics quality.
 clips = pd.concat(summaries, ignore_index=True)
@@ -63,18 +64,18 @@ axes[2].set_xticks(list(x))
 axes[2].set_xticklabels(labels, rotation=90, fontsize=7)
 fig.suptitle("Dynamics quality per clip")
 fig.tight_layout()
-fig.savefig(snakemake.output.dynamics, dpi=100, metadata={"Software": None})
+with atomic_path(snakemake.output.dynamics) as tmp:
+    fig.savefig(tmp, format="png", dpi=100, metadata={"Software": None})
 plt.close(fig)
 
 # Limit surfaces (the package's own figures, with the Anderson bound) and the manifest.
 receipt = json.loads(Path(snakemake.input.receipt).read_text())
 package = Path(receipt["path"])
-out = Path(snakemake.output.limits)
-out.mkdir(parents=True, exist_ok=True)
 manifest = json.loads((package / "manifest.json").read_text())
-for name in sorted(manifest["files"]):
-    if name.endswith(".png"):
-        shutil.copyfile(package / name, out / name)
+figures = [name for name in sorted(manifest["files"]) if name.endswith(".png")]
+with atomic_directory(snakemake.output.limits) as tmp:
+    for name in figures:
+        shutil.copyfile(package / name, tmp / name)
 norm = manifest.get("normalisation") or {}
 facts = pd.DataFrame([
     {"field": "name / version", "value": f"{manifest['name']} {manifest['version']}"},
@@ -86,7 +87,7 @@ facts = pd.DataFrame([
     {"field": "reference body", "value": json.dumps(norm.get("reference_body"))},
 ])
 files = pd.DataFrame([{"file": f, "sha256": h} for f, h in sorted(manifest["files"].items())])
-Path(snakemake.output.package).write_text(page("Package manifest", [
-    table_html(facts, "Package"), table_html(files, "Files")]), encoding="utf-8")
+write_text(snakemake.output.package, page("Package manifest", [
+    table_html(facts, "Package"), table_html(files, "Files")]))
 logging.info("report figures: %d clips, %d rejected, %d limit figures, package %s", len(clips),
-             len(rejected_all), len(list(out.iterdir())), package)
+             len(rejected_all), len(figures), package)

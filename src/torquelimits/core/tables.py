@@ -8,8 +8,9 @@ Every table a stage writes for another is one of these Arrow schemas (units and 
 schema                    file (below ``results/<corpus>/``)  written by -> read by
 ========================  ==================================  ==============================
 :data:`MANIFEST`          ``manifest.parquet``                ingest -> body, dynamics, package
-:data:`REJECTED_CLIPS`    ``rejected_clips.parquet``,         ingest, dynamics -> clip summary
-                          ``samples/shard<k>_rejected.parquet``
+:data:`INGEST_REJECTED`   ``rejected_clips.parquet``,         ingest -> body, clip summary
+                          ``motions/shard<k>_rejected.parquet``
+:data:`REJECTED_CLIPS`    ``samples/shard<k>_rejected.parquet`` dynamics -> clip summary
 :data:`BODY_SEGMENTS`     ``body/segments.parquet``           body -> dynamics
 :data:`SAMPLES`           ``samples/shard<k>.parquet``        dynamics -> limits
 :data:`CLIP_SUMMARY`      ``samples/shard<k>_clips.parquet``, dynamics -> users
@@ -44,6 +45,11 @@ MANIFEST = pa.schema([("clip_id", pa.string()), ("path", pa.string()), ("sha256"
 
 #: Clips a stage could not use, with the reason (naming the file and the problem).
 REJECTED_CLIPS = pa.schema([("clip_id", pa.string()), ("path", pa.string()), ("reason", pa.string())])
+#: The ingest's rejected clips (``motions/shard<k>_rejected.parquet``, ``rejected_clips.parquet``):
+#: also the clip's subject and file hash, and for a copy of another clip (same bytes, counted
+#: once) that clip's id in ``duplicate_of`` ("" otherwise).
+INGEST_REJECTED = pa.schema([("clip_id", pa.string()), ("subject", pa.string()), ("path", pa.string()),
+                             ("sha256", pa.string()), ("duplicate_of", pa.string()), ("reason", pa.string())])
 #: Every rejected clip of a corpus, with the stage (``manifest`` or ``dynamics``) that rejected it.
 ALL_REJECTED = REJECTED_CLIPS.append(pa.field("stage", pa.string()))
 

@@ -59,6 +59,7 @@ class JointCheck:
     worst_velocity: float | None
     worst_limit: str | None
     hard_worst_excess_nm: float | None = None
+    time_label: str = "time (s)"
     series: dict[str, np.ndarray] = field(default_factory=dict, repr=False)
 
 
@@ -163,6 +164,7 @@ def check_joint(limits: TorqueLimits, joint: str, traj: Trajectory, sex: str = "
     result = JointCheck(joint=joint, frames=len(traj.torque), outside_data=float(outside.mean()),
                         outside_hard=None, worst_excess_nm=float(excess[worst]),
                         worst_time=None, worst_angle=None, worst_velocity=None, worst_limit=None,
+                        time_label=traj.time_label,
                         series={"time": traj.time, "torque": traj.torque, "upper": upper,
                                 "lower": lower if hinge else None})
     if outside.any():
@@ -191,7 +193,7 @@ def check_file(limits: TorqueLimits, path: Path, joint_map: Mapping[str, str] | 
     return results
 
 
-def format_results(results: list[JointCheck], time_label: str = "time") -> str:
+def format_results(results: list[JointCheck]) -> str:
     """Plain-text table of :func:`check_file` results."""
     header = (f"{'joint':<16} {'frames':>8} {'outside data':>13} {'outside hard':>13} "
               f"{'worst excess N m':>17}  where")
@@ -201,7 +203,7 @@ def format_results(results: list[JointCheck], time_label: str = "time") -> str:
         where = "-"
         if r.worst_limit is not None:
             side = "above the upper" if r.worst_limit == "upper" else "below the lower"
-            where = (f"{time_label} {r.worst_time:g}: angle {r.worst_angle:.3f} rad, velocity "
+            where = (f"{r.time_label.split(' ')[0]} {r.worst_time:g}: angle {r.worst_angle:.3f} rad, velocity "
                      f"{r.worst_velocity:.3f} rad/s, {side} limit")
         lines.append(f"{r.joint:<16} {r.frames:>8} {r.outside_data:>13.2%} {hard:>13} "
                      f"{r.worst_excess_nm:>17.2f}  {where}")

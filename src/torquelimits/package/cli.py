@@ -125,11 +125,10 @@ def cmd_check(args: argparse.Namespace) -> int:
     limits = load(args.package, args.body_mass, args.height)
     results = check_file(limits, Path(args.torques), _joint_map(args.joint_map), args.sex, _progress)
     body = limits.body()
-    label = "time (s)"
     print(f"{Path(args.torques)} against {limits.manifest.get('name')} {limits.manifest.get('version')}"
           + (f"; hard limit: Anderson 2007 {args.sex}, {body['mass_kg']:.1f} kg, {body['height_m']:.2f} m"
              if body else ""))
-    print(format_results(results, "t"))
+    print(format_results(results))
     if args.json:
         Path(args.json).write_text(json.dumps([{k: v for k, v in vars(r).items() if k != "series"}
                                                for r in results], indent=2) + "\n")
@@ -144,7 +143,7 @@ def cmd_check(args: argparse.Namespace) -> int:
                 s = r.series
                 band_figure(out / f"{r.joint}.png", f"{r.joint}: {r.outside_data:.1%} outside the range",
                             s["time"], s["torque"], s["upper"], s["lower"], s.get("hard_upper"),
-                            s.get("hard_lower"), label)
+                            s.get("hard_lower"), r.time_label)
             print(f"plots: {out}/<joint>.png")
         except ImportError as error:
             print(f"no plots: {error}", file=sys.stderr)
