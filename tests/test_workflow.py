@@ -48,6 +48,7 @@ def workflow_run(tmp_path_factory):
     return workdir, config
 
 
+@pytest.mark.slow
 def test_workflow_publishes_a_complete_verified_package(workflow_run):
     workdir, config = workflow_run
     package = workdir / "results" / "models" / config["model"]["name"] / config["model"]["version"]
@@ -70,6 +71,7 @@ def test_workflow_publishes_a_complete_verified_package(workflow_run):
     assert len(summary) == 10 and (summary["frames_failed"] == 0).all()
 
 
+@pytest.mark.slow
 def test_every_table_between_stages_matches_its_schema(workflow_run):
     workdir, _ = workflow_run
     corpus = workdir / "results" / "demo"
@@ -87,6 +89,7 @@ def test_every_table_between_stages_matches_its_schema(workflow_run):
             assert pq.read_schema(path).remove_metadata().equals(schema), path
 
 
+@pytest.mark.slow
 def test_normalised_limits_agree_better_across_the_demo_subjects(workflow_run):
     """The two demo subjects (58 kg, 1.62 m and 85 kg, 1.85 m) do the same motions: each one's
     own grids differ less once torques are divided by mass x height (compared at the mean
@@ -129,6 +132,7 @@ def test_normalised_limits_agree_better_across_the_demo_subjects(workflow_run):
     assert total["normalised"] < 0.5 * total["absolute"], total
 
 
+@pytest.mark.slow
 def test_report_is_self_contained_and_shows_every_figure_in_a_browser(workflow_run, tmp_path):
     import html
     import shutil
@@ -165,6 +169,7 @@ def test_report_is_self_contained_and_shows_every_figure_in_a_browser(workflow_r
         assert shown[name]["frames"] == 1, f"{name} not shown"
 
 
+@pytest.mark.slow
 def test_rerun_is_a_no_op_and_changed_content_is_refused(workflow_run):
     workdir, config = workflow_run
     package = workdir / "results" / "models" / config["model"]["name"] / config["model"]["version"]
@@ -182,6 +187,7 @@ def test_rerun_is_a_no_op_and_changed_content_is_refused(workflow_run):
     assert after == before, "a published version must never be overwritten"
 
 
+@pytest.mark.slow
 def test_invalid_config_names_the_bad_key(tmp_path):
     config = yaml.safe_load((REPO / "config.yaml").read_text())
     config.setdefault("qp", {})["solver"] = "cvxpy"
@@ -192,6 +198,7 @@ def test_invalid_config_names_the_bad_key(tmp_path):
     assert "['qp']['solver']" in output and "cvxpy" in output
 
 
+@pytest.mark.slow
 def test_lint_is_clean():
     result = subprocess.run([*SNAKEMAKE, "--lint", "--snakefile", str(REPO / "Snakefile"), "--directory", str(REPO)],
                             capture_output=True, text=True, timeout=300)

@@ -118,7 +118,7 @@ def read_subjects_table(path: str | Path) -> dict[str, SubjectInfo]:
         raise BodyModelError(f"{path}: subjects table not found")
     try:
         table = pd.read_csv(path, dtype={"subject": str})
-    except Exception as error:  # pandas raises several types for a malformed file
+    except (OSError, ValueError) as error:  # pandas' ParserError, EmptyDataError, UnicodeDecodeError are ValueErrors
         raise BodyModelError(f"{path}: cannot read subjects table ({error})") from None
     if "subject" not in table.columns:
         raise BodyModelError(f"{path}: no 'subject' column (columns: {list(table.columns)})")
@@ -256,7 +256,7 @@ def build_subject_models(manifest: pd.DataFrame, corpus: Mapping[str, Any], body
     table = read_subjects_table(corpus["subjects"]) if corpus["subjects"] else {}
     rows = manifest.set_index("clip_id")
     models, reports = [], []
-    for subject, (path, clip_id) in _first_clips(manifest).items():
+    for subject, (_, clip_id) in _first_clips(manifest).items():
         row = rows.loc[clip_id]
         motion = stores[int(row["shard"])].read(clip_id, sha256=str(row["sha256"]))
         model, report = build_subject_model(subject, motion, corpus, body_config, table.get(subject),
