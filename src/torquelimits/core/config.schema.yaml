@@ -71,6 +71,8 @@ properties:
       height_tol: {type: number, exclusiveMinimum: 0, default: 0.04, description: m above the clip's ground height.}
       speed_tol: {type: number, exclusiveMinimum: 0, default: 0.5, description: m/s (Ghoussayni et al. 2004 heel/toe threshold).}
       ground_percentile: {type: number, minimum: 0, maximum: 50, default: 5.0, description: Percentile of the per-frame lowest point taken as the ground.}
+      release_height_tol: {type: number, exclusiveMinimum: 0, default: 0.04, description: "m: a contact, once made, lasts while the point stays this low (hysteresis; equal to height_tol: none, measured best; docs/decisions.md)."}
+      release_speed_tol: {type: number, exclusiveMinimum: 0, default: 0.5, description: "m/s: and this slow (equal to speed_tol: no hysteresis)."}
       mu: {type: number, exclusiveMinimum: 0, default: 1.0, description: Friction coefficient (paper).}
       sides: {type: integer, minimum: 3, default: 4, description: Sides of the friction pyramid (paper).}
   qp:
@@ -84,6 +86,8 @@ properties:
       solver_options: {type: [object, "null"], default: null, description: Options passed to the plugin (null = the module's defaults for the solver).}
       force_tol: {type: number, exclusiveMinimum: 0, default: 0.1, description: Largest certified force error (N) of a frame called ok.}
       infeasible_rtol: {type: number, minimum: 0, default: 0.1, description: Unexplained share of the root wrench above which a frame is infeasible.}
+      split: {enum: [min_effort, min_norm], default: min_effort, description: "Double-support split: min_effort = root residual first, then weighted ||leg joint torques||^2; min_norm = the paper's eps||lambda||^2 only (docs/decisions.md)."}
+      effort_weight: {type: number, exclusiveMinimum: 0, default: 3.0e-4, description: "Weight of ||joint torques||^2 ((N m)^2) against ||root residual||^2 in the min_effort split."}
   limits:
     type: object
     additionalProperties: false

@@ -36,6 +36,8 @@ class ClipDynamics:
     forces : (T, C, 3) N, ground reaction force at each point (world axes)
     status : (T,) str, QP status per frame
     root_residual : (T, 6) N and N·m, root wrench left unexplained (force, moment)
+    root_wrench : (T, 6) N and N·m, root wrench the ground must supply (force, moment about the
+        root joint origin, world axes; RNEA without contacts); None where not computed
     joint_torques : (T, J, 3) N·m, torque the parent exerts on segment j, segment frame j
     """
 
@@ -48,6 +50,7 @@ class ClipDynamics:
     status: np.ndarray
     root_residual: np.ndarray
     joint_torques: np.ndarray
+    root_wrench: np.ndarray | None = None
 
 
 

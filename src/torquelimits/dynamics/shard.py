@@ -31,10 +31,11 @@ from torquelimits.core.atomic import atomic_path
 from torquelimits.core.config import config_section
 from torquelimits.core.motion import Motion, MotionError, forward_kinematics
 from torquelimits.core.tables import CLIP_SUMMARY, REJECTED_CLIPS, SAMPLES, SAMPLES_STRING_COLUMNS
-from torquelimits.dynamics.contacts import GroundPlane, detect_contacts, estimate_ground
+from torquelimits.dynamics.contacts import GroundPlane, detect_contacts, estimate_ground, hysteresis
 from torquelimits.dynamics.kinematics import Kinematics, KinematicsError, joint_kinematics
 from torquelimits.dynamics.qp import (STATUS_FAILED, STATUS_INFEASIBLE, STATUS_NO_CONTACT,
                                        solve_contact_forces)
+from torquelimits.dynamics.qp.effort import effort_jacobian, effort_joints
 from torquelimits.ingest.motion_store import MotionStore
 from torquelimits.dynamics.rnea import external_generalized_forces, rnea
 from torquelimits.dynamics.samples import ClipDynamics, clip_summary, samples_table
@@ -42,6 +43,9 @@ from torquelimits.dynamics.samples import ClipDynamics, clip_summary, samples_ta
 #: Frames of one subject that RNEA and the QP take at once: large enough that per-call
 #: overheads vanish, small enough to bound memory (docs/decisions.md, "Dynamics: shard driver").
 BATCH_FRAMES = 16384
+#: Double-support splits (config ``qp.split``): the paper's minimum-norm problem, or the
+#: minimum-effort one (root residual first, then the joint torques; docs/decisions.md).
+SPLITS = ("min_norm", "min_effort")
 #: Feet the stage requires: a clip whose skeleton has none of them cannot stand on the ground.
 FOOT_SEGMENTS = ("LeftFoot", "RightFoot", "LeftToeBase", "RightToeBase")
 
@@ -60,6 +64,8 @@ class DynamicsSettings:
     height_tol: float
     speed_tol: float
     ground_percentile: float
+    release_height_tol: float
+    release_speed_tol: float
     mu: float
     sides: int
     eps: float
@@ -68,8 +74,16 @@ class DynamicsSettings:
     batch: int
     force_tol: float
     infeasible_rtol: float
+    split: str
+    effort_weight: float
     #: Threads of the mapped QP evaluation: a job resource (Snakemake ``threads``), not config.
     threads: int = 1
+
+    def __post_init__(self) -> None:
+        if self.split not in SPLITS:
+            raise ValueError(f"qp.split must be one of {SPLITS}, got {self.split!r}")
+        if not (np.isfinite(self.effort_weight) and self.effort_weight > 0.0):
+            raise ValueError(f"qp.effort_weight must be finite and > 0, got {self.effort_weight}")
 
     @classmethod
     def from_config(cls, config: Mapping[str, Any] | None = None, threads: int = 1) -> "DynamicsSettings":
@@ -149,7 +163,9 @@ def clip_contacts(motion: Motion, body: BodyModel, settings: DynamicsSettings,
         points = positions[:, segments] + np.einsum("tcab,cb->tca", orientations[:, segments], local_points)
         velocity = np.gradient(points, 1.0 / motion.frame_rate, axis=0)
         ground = estimate_ground(points, velocity, settings.speed_tol, settings.ground_percentile)
-        active = detect_contacts(points, velocity, ground, settings.height_tol, settings.speed_tol)
+        active = hysteresis(
+            detect_contacts(points, velocity, ground, settings.height_tol, settings.speed_tol),
+            detect_contacts(points, velocity, ground, settings.release_height_tol, settings.release_speed_tol))
     return ClipContacts(motion, kin, points, segments, active, ground)
 
 
@@ -179,11 +195,19 @@ def solve_dynamics(clips: list[ClipContacts], body: BodyModel, settings: Dynamic
         model = (skeleton.parents, skeleton.offsets, body.mass, body.com, body.inertia)
         free = rnea(*model, kin, gravity=(0.0, 0.0, -settings.gravity))
     with _timed(timings, "qp"):
+        effort = {}
+        if settings.split == "min_effort":
+            joints = effort_joints(skeleton.parents, skeleton.offsets, segments[active.any(axis=0)])
+            positions, orientations = forward_kinematics(skeleton, kin.root_position, kin.rotations)
+            scale = np.sqrt(settings.effort_weight)
+            effort = dict(effort_jacobian=scale * effort_jacobian(positions, orientations, skeleton.parents, joints,
+                                                                  points, segments),
+                          effort_torques=scale * free.joint_torques[:, joints].reshape(kin.n_frames, -1))
         solution = solve_contact_forces(free.root_wrench, points, kin.root_position, active, mu=settings.mu,
                                         sides=settings.sides, eps=settings.eps, solver=settings.solver,
                                         solver_options=settings.solver_options, batch=settings.batch,
                                         threads=settings.threads, force_tol=settings.force_tol,
-                                        infeasible_rtol=settings.infeasible_rtol)
+                                        infeasible_rtol=settings.infeasible_rtol, **effort)
     with _timed(timings, "rnea"):
         forces = np.where(np.isfinite(solution.forces), solution.forces, 0.0)
         # RNEA is linear in external forces: Q = (M q̈ + C) − Jᵀ f without a second full pass,
@@ -209,7 +233,8 @@ def solve_dynamics(clips: list[ClipContacts], body: BodyModel, settings: Dynamic
         frames = slice(start, start + clip.kinematics.n_frames)
         start = frames.stop
         results.append(ClipDynamics(clip.kinematics, clip.contact_points, segments, clip.active, clip.ground,
-                                    solution.forces[frames], status[frames], residual[frames], torques[frames]))
+                                    solution.forces[frames], status[frames], residual[frames], torques[frames],
+                                    free.root_wrench[frames]))
     return results
 
 
