@@ -85,7 +85,7 @@ def verify_onnx(limits: TorqueLimits, tolerance_nm: float = 1e-3) -> list[str]:
             if not abs(worst - recorded) <= tolerance_nm + 1e-6 * abs(recorded):
                 problems.append(f"{limits.path / row['onnx_file']}: ONNX differs from grids.parquet by up "
                                 f"to {worst:.4f} N m where the package records {recorded:.4f} N m")
-            meta = limits._session(row["onnx_file"]).get_modelmeta().custom_metadata_map
+            meta = limits.onnx_metadata(joint, limit)
             expected = {"joint": row["joint"], "side": row["side"], "limit": limit}
             wrong = {k: meta.get(k) for k, v in expected.items() if meta.get(k) != str(v)}
             if wrong:

@@ -249,6 +249,11 @@ class TorqueLimits:
         out = self._session(self._models[name][limit]).run([ONNX_OUTPUT], {ONNX_INPUT: inputs})[0]
         return out[:, 0].astype(np.float64).reshape(shape)
 
+    def onnx_metadata(self, joint: str, limit: str) -> dict[str, str]:
+        """The ``metadata_props`` of a joint's ONNX model (joint, side, limit, units, ranges, ...)."""
+        name = self._name(joint)
+        return dict(self._session(self._models[name][limit]).get_modelmeta().custom_metadata_map)
+
     def upper(self, joint: str, angle: Any, velocity: Any) -> np.ndarray:
         """Upper limit, N m: maximal flexion torque (hinge) or torque magnitude (ball).
 
