@@ -10,7 +10,12 @@ rule body_model:
         stores=lambda w: [ancient(p) for p in motion_stores(w.corpus)],
     output:
         table=f"{RESULTS}/{{corpus}}/body/segments.parquet",
-        plots=directory(f"{RESULTS}/{{corpus}}/body/plots"),
+        plots=report(
+            directory(f"{RESULTS}/{{corpus}}/body/plots"),
+            patterns=["{subject}.png"],
+            caption="../report/body.rst",
+            category="2 Body models",
+        ),
         record=f"{RESULTS}/{{corpus}}/body/clips.json",
     params:
         corpus=lambda w: CORPORA[w.corpus],
