@@ -54,7 +54,7 @@ def cmu_walk_dynamics(cmu_walk, cmu_walk_body):
 
 
 #: Fixtures that build an Anny body (about 5 s each, 90 s on a machine without Anny's cache).
-ANNY_FIXTURES = {"anny_adult", "cmu_walk_body", "cmu_walk_dynamics"}
+ANNY_FIXTURES = {"anny_adult", "cmu_walk_body", "cmu_walk_dynamics", "opensim_walk"}
 
 
 def pytest_collection_modifyitems(config, items):  # noqa: ARG001 - pytest's hook signature

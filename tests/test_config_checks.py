@@ -32,6 +32,7 @@ def test_corpus_config_problems(tmp_path):
                                                  f"corpora[0] (m): path {tmp_path / 'gone'} is not a folder"]
 
 
+@pytest.mark.slow  # runs Snakemake (a dry run) once per case
 @pytest.mark.parametrize("change,message", [
     (lambda c, d: c["corpora"].append(dict(c["corpora"][0], path=str(d))), "the name 'demo' is used by 2 corpora"),
     (lambda c, d: c["corpora"].append(dict(c["corpora"][0], name="am", path=str(d), format="amass", subjects=None)),
