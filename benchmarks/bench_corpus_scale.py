@@ -2,9 +2,9 @@
 
 Generates a corpus of ``--frames`` frames in ``--clips`` clips (default 4,000,000 in 2,000:
 AMASS CMU + SFU size) from the demo motions (walk, run, jump, squat, crouch) of ``--subjects``
-subjects of varied height and mass: each distinct motion is written once as CMU-style BVH and
-hard-linked under the clip names, so the disk holds ``5 x subjects`` files while every stage
-reads, parses and processes all clips. Then for each size fraction (default 1/4, 1/2, 1) runs
+subjects of varied height and mass: each motion is written once as CMU-style BVH and copied
+under the clip names with a change of at most 0.11 mm in one frame (the ingest stage counts identical files
+once), so every stage reads, parses and processes every clip. Then for each size fraction (default 1/4, 1/2, 1) runs
 ``snakemake --cores 2`` on the real Snakefile in a fresh results folder and prints
 
 * Snakemake's start-up time (a dry run: parse, validate, DAG) and the DAG size (jobs);
@@ -63,15 +63,23 @@ def write_base_motions(folder: Path, subjects: list, frames_per_clip: int) -> li
                              subjects=tuple(subjects))
 
 
-def link_corpus(folder: Path, base: list[Path], n_clips: int) -> None:
-    """``n_clips`` clip names hard-linked to the base motions, cycling over subjects and motions."""
+def copy_corpus(folder: Path, base: list[Path], n_clips: int) -> None:
+    """``n_clips`` clips, cycling over subjects and base motions. Each is a distinct file (the
+    ingest counts identical bytes once): the root's first coordinate in the last frame is moved
+    by k x 1e-6 file units (k = clip number: at most 0.11 mm, in one frame)."""
     folder.mkdir(parents=True, exist_ok=True)
+    texts = {path: path.read_bytes() for path in base}
     for k in range(n_clips):
         source = base[k % len(base)]
         subject, motion = source.stem.split("_")
         target = folder / f"{subject}_{motion}{k:05d}.bvh"
-        if not target.exists():
-            os.link(source, target)
+        if target.exists():
+            continue
+        text = texts[source].rstrip(b"\n")
+        head, _, last = text.rpartition(b"\n")
+        values = last.split(b" ")
+        values[0] = b"%.6f" % (float(values[0]) + k * 1e-6)
+        target.write_bytes(head + b"\n" + b" ".join(values) + b"\n")
     (folder / "subjects.csv").write_bytes((base[0].parent / "subjects.csv").read_bytes())
 
 
@@ -79,8 +87,8 @@ def write_config(workdir: Path, corpus: Path, shards: int, cache: Path) -> Path:
     config = yaml.safe_load((REPO / "config.yaml").read_text())
     config["results"] = str(workdir / "results")
     config["corpora"][0].update(name="scale", path=str(corpus), subjects=str(corpus / "subjects.csv"), shards=shards)
-    config["body"]["cache_dir"] = str(cache)
-    config["model"]["name"] = "torquelimits-scale"
+    config.setdefault("body", {})["cache_dir"] = str(cache)
+    config.setdefault("model", {}).update(name="torquelimits-scale", version="0.1.0")
     path = workdir / "config.yaml"
     path.write_text(yaml.safe_dump(config, sort_keys=False))
     return path
@@ -123,7 +131,7 @@ def run_size(args, root: Path, base: list[Path], fraction: float, cache: Path) -
     n_clips = max(1, int(round(args.clips * fraction)))
     workdir = root / f"size_{n_clips}"
     corpus = workdir / "corpus"
-    link_corpus(corpus, base, n_clips)
+    copy_corpus(corpus, base, n_clips)
     config = write_config(workdir, corpus, args.shards, cache)
     startup, dry = snakemake(workdir, config, "--dry-run")
     jobs = dag_jobs(dry.stdout + dry.stderr)
@@ -160,18 +168,20 @@ from functools import partial
 from pathlib import Path
 from torquelimits.limits.coordinates import REQUIRED_COLUMNS, parse_joint_config
 from torquelimits.limits.fit import resolve_limits_config
+from torquelimits.package.normalised import read_subject_sizes
 from torquelimits.package.publish import build_and_publish
 config = yaml.safe_load(Path({str(run['config'])!r}).read_text())
 files = sorted(Path({str(run['workdir'] / 'results' / 'scale' / 'samples')!r}).glob('shard*[0-9].parquet'),
                key=lambda p: int(p.stem[5:]))
-joints = sorted({{j for s in parse_joint_config(resolve_limits_config(config['limits'])['joints'])
+joints = sorted({{j for s in parse_joint_config(resolve_limits_config(config.get('limits'))['joints'])
                   for j in s.sides.values()}})
 start = time.perf_counter()
 samples = pd.concat([pd.read_parquet(p, columns=list(REQUIRED_COLUMNS), filters=[('joint', 'in', joints)])
                      for p in files], ignore_index=True)
 manifests = [pd.read_parquet(Path(config['results']) / 'scale' / 'manifest.parquet')]
-receipt = build_and_publish(samples, manifests, config['limits'], config, models_root=Path({str(out)!r}),
-                            input_files=files)
+sizes = read_subject_sizes(['scale'], [Path(config['results']) / 'scale' / 'body' / 'segments.parquet'])
+receipt = build_and_publish(samples, manifests, config.get('limits'), config, models_root=Path({str(out)!r}),
+                            input_files=files, subject_sizes=sizes)
 usage = resource.getrusage(resource.RUSAGE_SELF)
 print(json.dumps({{'path': receipt['path'], 's': time.perf_counter() - start, 'cpu_s': usage.ru_utime + usage.ru_stime,
                   'rss_mb': resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}}))
@@ -219,7 +229,7 @@ def main() -> None:
           f"{time.perf_counter() - start:.1f} s")
     cache = root / "body_cache"
     warm = root / "warm"
-    link_corpus(warm / "corpus", base, len(base))
+    copy_corpus(warm / "corpus", base, len(base))
     config = write_config(warm, warm / "corpus", 1, cache)
     seconds, _ = snakemake(warm, config, "--quiet", "all", "--", str(warm / "results" / "scale" / "body" / "segments.parquet"))
     print(f"body models of {len(subjects)} subjects (built once, cached for the timed runs): {seconds:.1f} s")

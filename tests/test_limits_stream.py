@@ -120,19 +120,21 @@ def test_streamed_parts_publish_the_in_memory_package(corpora):
     provenance = {"created_at": "2026-01-01T00:00:00+00:00", "git": {"commit": "x", "dirty": False}}
     manifests = [pd.DataFrame({"clip_id": ["a"], "sha256": ["0" * 64]})]
     paths = [Path(p) for c in files for p in files[c]]
+    sizes = pd.DataFrame([{"corpus": c, "subject": s, "mass_kg": 60.0 + 10 * k, "height_m": 1.6 + 0.1 * k}
+                          for c in files for k, s in enumerate(("s0", "s1"))])
     # The old limits job: every modelled joint's rows in memory at once.
     modelled = [j for spec in jc.parse_joint_config(JOINTS) for j in spec.sides.values()]
     samples = pd.concat([pd.read_parquet(p, filters=[("joint", "in", modelled)]) for p in paths], ignore_index=True)
     reference = build_and_publish(samples, manifests, limits, config, models_root=tmp / "memory",
-                                  input_files=paths, **provenance)
+                                  input_files=paths, subject_sizes=sizes, **provenance)
     parts = []
     for spec in jc.parse_joint_config(JOINTS):
         coords, axes, counts, runs = stream_joint_coordinates(spec, files)
         fitted = fit_limit_models(coords, {**limits, "joints": {spec.name: JOINTS[spec.name]}}, "1", "s", axes)
         parts.append(tmp / "parts" / spec.name)
-        write_part(parts[-1], fitted, coords, axes, counts, runs, limits["plots"])
+        write_part(parts[-1], fitted, coords, axes, counts, runs, limits, sizes)
     streamed = publish_parts(parts, manifests, limits, config, models_root=tmp / "streamed",
-                             input_files=paths, **provenance)
+                             input_files=paths, subject_sizes=sizes, **provenance)
     a, b = Path(reference["path"]), Path(streamed["path"])
     assert sorted(p.name for p in a.iterdir()) == sorted(p.name for p in b.iterdir())
     for path in sorted(a.iterdir()):
@@ -141,3 +143,4 @@ def test_streamed_parts_publish_the_in_memory_package(corpora):
     manifest = json.loads((b / "manifest.json").read_text())
     assert manifest["row_counts"]["dropped_qp_status"] > 0 and manifest["row_counts"]["dropped_nan"] > 0
     assert "12 clips" in (b / "MODEL_CARD.md").read_text()
+    assert {"grids_normalised.parquet", "plot_samples.parquet"} <= set(manifest["files"])

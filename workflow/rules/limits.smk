@@ -4,12 +4,15 @@ rule limits_joint:
     # joint's rows.
     input:
         samples=samples_files(),
+        # Body mass and height per subject: the normalised limits.
+        bodies=[f"{RESULTS}/{c}/body/segments.parquet" for c in CORPORA],
     output:
         part=directory(f"{RESULTS}/limits/parts/{{joint}}"),
     params:
         limits=config["limits"],
         config=config,
         files=samples_by_corpus(),
+        corpora=list(CORPORA),
     threads: 1
     resources:
         mem_mb=2048,
@@ -32,11 +35,14 @@ rule limits:
         parts=expand(f"{RESULTS}/limits/parts/{{joint}}", joint=model_joints()),
         samples=samples_files(),
         manifests=[f"{RESULTS}/{c}/manifest.parquet" for c in CORPORA],
+        # Body mass and height per subject: the normalised limits and the Anderson bound.
+        bodies=[f"{RESULTS}/{c}/body/segments.parquet" for c in CORPORA],
     output:
         receipt=model_receipt(),
     params:
         limits=config["limits"],
         config=config,
+        corpora=list(CORPORA),
         workflow_dir=WORKFLOW_DIR,  # its git commit goes into the package manifest
     threads: 1
     resources:

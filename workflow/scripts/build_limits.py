@@ -2,7 +2,9 @@
 
 Inputs: ``snakemake.input.parts`` (one folder per model joint, written by
 ``limits_joint.py``, in joint-config order), ``snakemake.input.samples`` (hashed into the
-manifest) and ``snakemake.input.manifests`` (corpus manifests with clip_id, path, sha256).
+manifest), ``snakemake.input.manifests`` (corpus manifests with clip_id, path, sha256) and
+optionally ``snakemake.input.bodies`` (each corpus's body table, in the order of
+``snakemake.params.corpora``: subject masses and heights for the normalised limits).
 Params: ``limits`` (the ``limits`` config section), ``config`` (the full config) and optionally
 ``workflow_dir``. Output: ``snakemake.output.receipt``, a small JSON file. The package directory
 itself is not a Snakemake output, because Snakemake deletes outputs before a rerun and a
@@ -19,17 +21,20 @@ import pandas as pd
 
 from torquelimits.core.atomic import write_json
 from torquelimits.package.provenance import git_state
+from torquelimits.package.normalised import read_subject_sizes
 from torquelimits.package.publish import publish_parts
 
 
 def main(snakemake) -> None:  # noqa: ANN001 - the object Snakemake injects
     logging.basicConfig(filename=snakemake.log[0], level=logging.INFO, format="%(asctime)s %(message)s")
     manifests = [pd.read_parquet(p) for p in snakemake.input.manifests]
+    sizes = read_subject_sizes(snakemake.params.corpora, list(getattr(snakemake.input, "bodies", []) or []))
     # The checkout that ran the workflow, not the one torquelimits was imported from.
     workflow_dir = getattr(snakemake.params, "workflow_dir", None)
     receipt = publish_parts([Path(p) for p in snakemake.input.parts], manifests, dict(snakemake.params.limits),
                             dict(snakemake.params.config), input_files=[Path(p) for p in snakemake.input.samples],
-                            git=git_state(Path(workflow_dir)) if workflow_dir else None)
+                            git=git_state(Path(workflow_dir)) if workflow_dir else None,
+                            subject_sizes=sizes)
     write_json(snakemake.output.receipt, receipt)
     logging.info("package from %d parts: %s", len(snakemake.input.parts), json.dumps(receipt, sort_keys=True))
 

@@ -1,8 +1,9 @@
 """Snakemake script: one model joint's grids, networks and plots from the samples files.
 
 Wildcard ``joint``: a model joint of ``limits.joints``. Inputs: ``snakemake.input.samples``
-(every samples file). Params: ``limits`` (the ``limits`` config section), ``files`` (corpus
-name -> its samples files, shard order). Output: ``snakemake.output.part``, a folder
+(every samples file) and optionally ``bodies`` (as for ``build_limits.py``). Params: ``limits``
+(the ``limits`` config section), ``config``, ``files`` (corpus name -> its samples files, shard
+order) and ``corpora``. Output: ``snakemake.output.part``, a folder
 (:mod:`torquelimits.package.parts`). Only this joint's row groups and columns are read
 (:func:`torquelimits.limits.stream.stream_joint_coordinates`).
 No ``from __future__`` import: Snakemake prepends a preamble to this file.
@@ -17,6 +18,7 @@ from torquelimits.limits.coordinates import parse_joint_config
 from torquelimits.limits.fit import fit_limit_models
 from torquelimits.limits.stream import stream_joint_coordinates
 from torquelimits.package.parts import write_part
+from torquelimits.package.normalised import read_subject_sizes
 from torquelimits.package.publish import package_settings
 
 
@@ -30,7 +32,8 @@ def main(snakemake) -> None:  # noqa: ANN001 - the object Snakemake injects
                                                           limits["pool_mirrored_sides"])
     logging.info("joint %s: %s", joint, json.dumps(counts, sort_keys=True))
     fitted = fit_limit_models(coords, {**limits, "joints": {joint: limits["joints"][joint]}}, version, name, axes)
-    write_part(snakemake.output.part, fitted, coords, axes, counts, runs, limits["plots"])
+    sizes = read_subject_sizes(snakemake.params.corpora, list(getattr(snakemake.input, "bodies", []) or []))
+    write_part(snakemake.output.part, fitted, coords, axes, counts, runs, limits, sizes)
     for item in fitted:
         logging.info("%s: %s", item.filename, json.dumps(item.summary, sort_keys=True))
 

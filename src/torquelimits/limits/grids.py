@@ -338,6 +338,22 @@ def grid_table(grid: LimitGrid) -> pd.DataFrame:
     return pd.concat(parts, ignore_index=True)[list(GRID_COLUMNS)]
 
 
+def grid_from_table(cells: pd.DataFrame, kind: str) -> LimitGrid:
+    """The :class:`LimitGrid` of one joint side back from its :func:`grid_table` rows (exact)."""
+    first = cells[cells["limit"] == cells["limit"].iloc[0]].sort_values(["angle_index", "velocity_index"])
+    n_a, n_v = int(first["angle_index"].max()) + 1, int(first["velocity_index"].max()) + 1
+    by_angle = first[first["velocity_index"] == 0]
+    by_velocity = first[first["angle_index"] == 0]
+    angle_edges = np.append(by_angle["angle_lo"].to_numpy(), by_angle["angle_hi"].iloc[-1])
+    velocity_edges = np.append(by_velocity["velocity_lo"].to_numpy(), by_velocity["velocity_hi"].iloc[-1])
+    limits = {limit: rows.sort_values(["angle_index", "velocity_index"])["value"].to_numpy().reshape(n_a, n_v)
+              for limit, rows in cells.groupby("limit", sort=False)}
+    return LimitGrid(joint=str(first["joint"].iloc[0]), side=str(first["side"].iloc[0]), kind=kind,
+                     angle_edges=angle_edges, velocity_edges=velocity_edges,
+                     count=first["count"].to_numpy().reshape(n_a, n_v), filled=first["filled"].to_numpy().reshape(n_a, n_v),
+                     limits=limits)
+
+
 def bilinear_sample(values: np.ndarray, angle_edges: np.ndarray, velocity_edges: np.ndarray,
                     angle: np.ndarray, velocity: np.ndarray) -> np.ndarray:
     """Bilinear interpolation of a cell grid with the cell centres as nodes.

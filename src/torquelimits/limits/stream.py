@@ -185,15 +185,17 @@ def stream_joint_coordinates(spec: jc.JointSpec, files: Mapping[str, Sequence[st
 
     Returns
     -------
-    coords : DataFrame with ``model_joint, side, kind, skeleton_joint, angle, velocity, torque``
-        (rad, rad/s, N m), rows in the order of ``joint_coordinate_table``
+    coords : DataFrame with ``corpus, subject`` (categorical), ``model_joint, side, kind,
+        skeleton_joint, angle, velocity, torque`` (rad, rad/s, N m), rows in the order of
+        ``joint_coordinate_table``
     axes : hinge axes (columns :data:`~torquelimits.limits.coordinates.AXES_COLUMNS`)
     counts : row counts (``rows_in``, ``dropped_qp_status``, ``dropped_nan``, ``rows_kept``,
         ``dropped_singular``) over this joint's skeleton joints
     runs : frames used (:func:`frame_runs`)
     """
     counts = {"rows_in": 0, "dropped_qp_status": 0, "dropped_nan": 0, "rows_kept": 0, "dropped_singular": 0}
-    parts, axis_rows, run_parts = [], [], []
+    parts, axis_rows, run_parts, pair_codes, labels = [], [], [], [], []
+    subject_codes: dict[tuple[str, str], int] = {}  # (corpus, subject) -> code
     corpora = sorted(files)
     for side, skeleton_joint in spec.sides.items():
         found = False
@@ -211,16 +213,32 @@ def stream_joint_coordinates(spec: jc.JointSpec, files: Mapping[str, Sequence[st
                 axis_rows.append(jc.hinge_axis_row(corpus, spec, side, axis, len(v)))
             good = np.isfinite(velocity)
             counts["dropped_singular"] += int((~good).sum())
-            parts.append(pd.DataFrame({
-                "model_joint": spec.name,
-                "side": jc.POOLED_SIDE if (pool_mirrored_sides and len(spec.sides) > 1) else side,
-                "kind": spec.kind, "skeleton_joint": skeleton_joint,
-                "angle": angle[good], "velocity": velocity[good], "torque": torque[good]}))
+            clip_subject = np.array([subject_codes.setdefault((corpus, name), len(subject_codes))
+                                     for name in rows.subjects], dtype=np.int32)
+            pair_codes.append(clip_subject[rows.clip[good]])
+            labels.append((jc.POOLED_SIDE if (pool_mirrored_sides and len(spec.sides) > 1) else side,
+                           skeleton_joint, int(good.sum())))
+            parts.append(pd.DataFrame({"angle": angle[good], "velocity": velocity[good], "torque": torque[good]}))
             run_parts.append(frame_runs(corpus, rows.clips, rows.subjects, rows.clip[good], rows.frame[good]))
         if not found:
             raise jc.JointCoordinateError(
                 f"joint {spec.name!r} side {side!r}: skeleton joint {skeleton_joint!r} has no "
                 f"usable rows in the samples (corpora {corpora})")
     coords = pd.concat(parts, ignore_index=True)
+    # Corpus and subject per row as categoricals built from codes: no string per row.
+    pairs = list(subject_codes)
+    codes = np.concatenate(pair_codes)
+    corpus_of = np.array([corpora.index(c) for c, _ in pairs], dtype=np.int32)
+    subject_names = sorted({s for _, s in pairs})
+    subject_of = np.array([subject_names.index(s) for _, s in pairs], dtype=np.int32)
+    coords.insert(0, "corpus", pd.Categorical.from_codes(corpus_of[codes], categories=corpora))
+    coords.insert(1, "subject", pd.Categorical.from_codes(subject_of[codes], categories=subject_names))
+    lengths = [n for _, _, n in labels]
+    for position, (column, values) in enumerate((
+            ("model_joint", [spec.name] * len(labels)), ("side", [side for side, _, _ in labels]),
+            ("kind", [spec.kind] * len(labels)), ("skeleton_joint", [joint for _, joint, _ in labels]))):
+        categories = list(dict.fromkeys(values))
+        part_codes = np.repeat([categories.index(v) for v in values], lengths).astype(np.int8)
+        coords.insert(2 + position, column, pd.Categorical.from_codes(part_codes, categories=categories))
     return coords, pd.DataFrame(axis_rows, columns=jc.AXES_COLUMNS), counts, merge_frame_runs(
         pd.concat(run_parts, ignore_index=True))

@@ -1,9 +1,11 @@
 """Package parts: the fitted limits of some joints, as a folder the package step assembles.
 
-A part holds, for the joints it covers, the ONNX files and plots (final names, copied into the
-package as they are) and the tables the package step merges: ``grids.parquet`` and
-``summary.parquet`` (rows in joint-config order), ``axes.parquet`` (hinge axes),
-``frames.parquet`` (frames used, as runs per clip) and ``counts.json`` (sample row counts).
+A part holds, for the joints it covers, the ONNX files (final names, copied into the package as
+they are) and the tables the package step merges: ``grids.parquet`` and ``summary.parquet``
+(rows in joint-config order), ``axes.parquet`` (hinge axes), ``frames.parquet`` (frames used,
+as runs per clip), ``counts.json`` (sample row counts), ``plot_samples.parquet`` (the dots of
+the plots) and, with body sizes, ``grids_normalised.parquet``. The package step draws the
+plots (their Anderson bound needs the mean body of every joint's subjects).
 The limits stage writes one part per model joint, as parallel jobs; the in-memory
 :func:`torquelimits.package.publish.build_and_publish` writes one part for all joints.
 """
@@ -22,9 +24,11 @@ from torquelimits.limits import grids as lg
 from torquelimits.limits.coordinates import AXES_COLUMNS
 from torquelimits.limits.fit import FittedLimit
 from torquelimits.limits.stream import RUN_COLUMNS, merge_frame_runs
-from torquelimits.package.card import write_plots
+from torquelimits.package.normalised import part_tables
 
-PART_TABLES = ("grids.parquet", "summary.parquet", "axes.parquet", "frames.parquet", "counts.json")
+PART_TABLES = ("grids.parquet", "summary.parquet", "axes.parquet", "frames.parquet", "counts.json",
+               "plot_samples.parquet")
+NORMALISED_PART = "grids_normalised.parquet"
 
 
 class PartError(ValueError):
@@ -32,18 +36,20 @@ class PartError(ValueError):
 
 
 def write_part(directory: Path, fitted: Sequence[FittedLimit], coords: pd.DataFrame, axes: pd.DataFrame,
-               counts: Mapping[str, int], runs: pd.DataFrame, plots: Mapping[str, Any]) -> None:
+               counts: Mapping[str, int], runs: pd.DataFrame, limits: Mapping[str, Any],
+               sizes: pd.DataFrame | None = None) -> None:
     """Write a part into ``directory`` (created under a temporary name, then renamed).
 
     Parameters
     ----------
     fitted : the part's fitted limits, in joint-config order
-    coords : joint coordinates of those joints (``model_joint, side, angle, velocity, torque``),
-        the dots of the plots
+    coords : joint coordinates of those joints (``corpus, subject, model_joint, side, angle,
+        velocity, torque``)
     axes : hinge axes of those joints
     counts : sample row counts over those joints' rows
     runs : frames used (:func:`torquelimits.limits.stream.frame_runs`)
-    plots : the ``limits.plots`` config
+    limits : the resolved ``limits`` config
+    sizes : body size per subject (:data:`torquelimits.package.normalised.SIZE_COLUMNS`), optional
     """
     directory = Path(directory)
     tmp = directory.with_name(f".{directory.name}.tmp")
@@ -51,7 +57,10 @@ def write_part(directory: Path, fitted: Sequence[FittedLimit], coords: pd.DataFr
     tmp.mkdir(parents=True)
     for item in fitted:
         (tmp / item.filename).write_bytes(item.onnx_bytes)
-    write_plots(tmp, fitted, coords, plots)
+    dots, normalised = part_tables(fitted, coords, limits, sizes)
+    dots.to_parquet(tmp / "plot_samples.parquet", index=False)
+    if normalised is not None:
+        normalised.to_parquet(tmp / NORMALISED_PART, index=False)
     tables = [lg.grid_table(item.grid) for item in fitted]
     pd.concat([t[t["limit"] == item.limit] for t, item in zip(tables, fitted)],
               ignore_index=True).to_parquet(tmp / "grids.parquet", index=False)
@@ -73,12 +82,14 @@ class Parts:
     axes: pd.DataFrame
     runs: pd.DataFrame
     counts: dict[str, int]
-    files: list[Path]  # ONNX files and plots, to copy into the package
+    files: list[Path]  # ONNX files, to copy into the package
+    plot_samples: pd.DataFrame
+    normalised: pd.DataFrame | None  # None when any part has none (no body sizes)
 
 
 def read_parts(directories: Sequence[Path]) -> Parts:
     """Merge parts, in the given order (the joint-config order of their joints)."""
-    grids, summaries, axes, runs, files = [], [], [], [], []
+    grids, summaries, axes, runs, files, dots, normalised = [], [], [], [], [], [], []
     counts: dict[str, int] = {}
     names: set[str] = set()
     for directory in map(Path, directories):
@@ -89,10 +100,13 @@ def read_parts(directories: Sequence[Path]) -> Parts:
         summaries.append(pd.read_parquet(directory / "summary.parquet"))
         axes.append(pd.read_parquet(directory / "axes.parquet"))
         runs.append(pd.read_parquet(directory / "frames.parquet"))
+        dots.append(pd.read_parquet(directory / "plot_samples.parquet"))
+        if (directory / NORMALISED_PART).is_file():
+            normalised.append(pd.read_parquet(directory / NORMALISED_PART))
         for key, value in json.loads((directory / "counts.json").read_text(encoding="utf-8")).items():
             counts[key] = counts.get(key, 0) + int(value)
         for path in sorted(directory.iterdir()):
-            if path.name in PART_TABLES or path.name.startswith("."):
+            if path.name in (*PART_TABLES, NORMALISED_PART) or path.name.startswith("."):
                 continue
             if path.name in names:
                 raise PartError(f"{directory}: {path.name} is also in another part")
@@ -100,12 +114,34 @@ def read_parts(directories: Sequence[Path]) -> Parts:
             files.append(path)
     return Parts(pd.concat(grids, ignore_index=True), pd.concat(summaries, ignore_index=True),
                  pd.concat(axes, ignore_index=True), merge_frame_runs(pd.concat(runs, ignore_index=True)),
-                 counts, files)
+                 counts, files, pd.concat(dots, ignore_index=True),
+                 pd.concat(normalised, ignore_index=True) if len(normalised) == len(dots) else None)
+
+
+def fitted_limits(parts: Parts) -> list[FittedLimit]:
+    """The parts' fitted limits with their grids rebuilt from the grid tables (no networks):
+    what the plots and the model card need."""
+    fitted, grids = [], {}
+    for row in parts.summary.itertuples():
+        key = (row.joint, row.side)
+        if key not in grids:
+            cells = parts.grids[(parts.grids["joint"] == row.joint) & (parts.grids["side"] == row.side)]
+            grids[key] = lg.grid_from_table(cells, kind=row.kind)
+        summary = {k: v for k, v in row._asdict().items() if k not in ("Index", "onnx_file")}
+        fitted.append(FittedLimit(grids[key], row.limit, row.action, None, b"", row.onnx_file, summary))
+    return fitted
 
 
 def data_statistics(runs: pd.DataFrame) -> dict[str, Any]:
-    """Corpora, clips, frames and subjects of the frames used (merged runs)."""
-    return {"corpora": sorted(runs["corpus"].unique()),
+    """Corpora, clips, frames and subject names of the frames used (merged runs), for the model card."""
+    return {"corpora": sorted(map(str, runs["corpus"].unique())),
             "n_clips": int(runs[["corpus", "clip"]].drop_duplicates().shape[0]),
             "n_frames": int((runs["stop"] - runs["start"]).sum()),
             "subjects": sorted(runs["subject"].astype(str).unique())}
+
+
+def data_summary(runs: pd.DataFrame) -> dict[str, Any]:
+    """The manifest's ``data``: corpora and clip, frame and (corpus, subject) counts."""
+    stats = data_statistics(runs)
+    return {"corpora": stats["corpora"], "clips": stats["n_clips"], "frames": stats["n_frames"],
+            "subjects": int(runs[["corpus", "subject"]].drop_duplicates().shape[0])}

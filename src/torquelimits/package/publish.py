@@ -14,6 +14,9 @@ paths (``results``, ``body.cache_dir``, ``limits.models_dir``), and moving outpu
 change a package; ``content_config``
 (:func:`~torquelimits.package.provenance.content_config`) is the identity's config. The git
 commit and library versions are provenance of the first publication, not content.
+
+Over 400 lines: writing, the publication checks and publishing share the identity rules above;
+the parts they assemble are in :mod:`torquelimits.package.parts`.
 """
 
 from __future__ import annotations
@@ -35,10 +38,12 @@ from torquelimits.core.config import complete_config
 from torquelimits.limits import coordinates as jc
 from torquelimits.limits.fit import fit_limit_models, resolve_limits_config
 from torquelimits.limits.stream import frame_runs
-from torquelimits.package.card import model_card
-from torquelimits.package.parts import Parts, data_statistics, read_parts, write_part
-from torquelimits.package.provenance import (content_config, corpus_content_hash, file_sha256, git_state,
-                                             library_versions, to_jsonable)
+from torquelimits.package.card import model_card, write_plots
+from torquelimits.package.integrity import PackageIntegrityError, file_sha256, verify_files
+from torquelimits.package.normalised import write_consumer_files
+from torquelimits.package.parts import Parts, data_statistics, data_summary, fitted_limits, read_parts, write_part
+from torquelimits.package.provenance import (content_config, corpus_content_hash, git_state, library_versions,
+                                             to_jsonable)
 
 PACKAGE_FORMAT = 1
 #: Manifest fields that are provenance, not content (see the module docstring).
@@ -53,13 +58,10 @@ class PackageVersionConflict(PackageError):
     """The version exists with different content."""
 
 
-class PackageIntegrityError(PackageError):
-    """A package's files do not match its manifest."""
-
-
 def write_package(directory: Path, parts: Parts, *, name: str, version: str, limits: Mapping[str, Any],
                   full_config: Mapping[str, Any], inputs: Mapping[str, Any],
-                  created_at: str | None = None, git: Mapping[str, Any] | None = None) -> dict:
+                  created_at: str | None = None, git: Mapping[str, Any] | None = None,
+                  subject_sizes: pd.DataFrame | None = None) -> dict:
     """Write every package file into an existing empty directory, from merged parts.
 
     Parameters
@@ -76,6 +78,9 @@ def write_package(directory: Path, parts: Parts, *, name: str, version: str, lim
         ISO time; by default :func:`source_date` (so that a rebuild is byte-identical).
     git : mapping, optional
         ``{"commit": ..., "dirty": ...}``; read from the working tree by default.
+    subject_sizes : DataFrame, optional
+        ``corpus, subject, mass_kg, height_m`` (the parts were written with them): adds the
+        normalised limits and the Anderson 2007 bound (plots, model card).
 
     Returns
     -------
@@ -87,10 +92,19 @@ def write_package(directory: Path, parts: Parts, *, name: str, version: str, lim
         shutil.copyfile(path, directory / path.name)
     parts.grids.to_parquet(directory / "grids.parquet", index=False)
     parts.summary.to_parquet(directory / "samples_summary.parquet", index=False)
+    if subject_sizes is not None and parts.normalised is None:
+        raise PackageError("body sizes given, but the limits parts were written without them")
+    consumer_files, consumer_manifest = write_consumer_files(
+        directory, parts.plot_samples, parts.normalised, data_summary(parts.runs),
+        parts.runs[["corpus", "subject"]], subject_sizes)
+    reference_body = (consumer_manifest.get("normalisation") or {}).get("reference_body")
+    fitted = fitted_limits(parts)
+    plot_files = write_plots(directory, fitted, parts.plot_samples, limits["plots"], reference_body)
     (directory / "MODEL_CARD.md").write_text(
-        model_card(name, version, parts.summary, data_statistics(parts.runs), limits, full_config, inputs,
-                   parts.axes), encoding="utf-8")
-    files = sorted([p.name for p in parts.files] + ["grids.parquet", "samples_summary.parquet", "MODEL_CARD.md"])
+        model_card(name, version, fitted, data_statistics(parts.runs), limits, full_config, inputs, parts.axes,
+                   reference_body), encoding="utf-8")
+    files = sorted([p.name for p in parts.files] + plot_files + consumer_files
+                   + ["grids.parquet", "samples_summary.parquet", "MODEL_CARD.md"])
     manifest = {
         "format": PACKAGE_FORMAT, "name": name, "version": version,
         "created_at": created_at if created_at is not None else source_date(git),
@@ -102,6 +116,7 @@ def write_package(directory: Path, parts: Parts, *, name: str, version: str, lim
         "files": {f: file_sha256(directory / f) for f in files},
         "versions": library_versions(),
         "git": dict(git) if git is not None else git_state(),
+        **consumer_manifest,
     }
     (directory / "manifest.json").write_text(
         json.dumps(to_jsonable(manifest), indent=2, sort_keys=True) + "\n", encoding="utf-8")
@@ -150,20 +165,7 @@ def verify_package(directory: Path) -> dict[str, Any]:
     PackageIntegrityError
         Missing manifest, missing or extra files, or a hash mismatch.
     """
-    directory = Path(directory)
-    manifest_path = directory / "manifest.json"
-    if not manifest_path.is_file():
-        raise PackageIntegrityError(f"{directory}: no manifest.json")
-    manifest = json.loads(manifest_path.read_text(encoding="utf-8"))
-    listed = set(manifest.get("files", {}))
-    present = {p.name for p in directory.iterdir() if p.is_file()} - {"manifest.json"}
-    problems = [f"missing {f}" for f in sorted(listed - present)]
-    problems += [f"not in manifest: {f}" for f in sorted(present - listed)]
-    problems += [f"hash mismatch: {f}" for f in sorted(listed & present)
-                 if file_sha256(directory / f) != manifest["files"][f]]
-    if problems:
-        raise PackageIntegrityError(f"{directory}: " + "; ".join(problems))
-    return manifest
+    return verify_files(directory)
 
 
 def publish_directory(staging: Path, destination: Path) -> str:
@@ -258,7 +260,8 @@ def publish_parts(part_dirs: Sequence[Path], corpus_manifests: Sequence[pd.DataF
                   limits_config: Mapping[str, Any] | None, full_config: Mapping[str, Any], *,
                   models_root: Path | None = None, input_files: Iterable[Path] = (),
                   created_at: str | None = None, git: Mapping[str, Any] | None = None,
-                  target: PackageTarget | None = None) -> dict[str, Any]:
+                  subject_sizes: pd.DataFrame | None = None, target: PackageTarget | None = None
+                  ) -> dict[str, Any]:
     """Assemble parts (in joint-config order) into a package and publish it atomically.
 
     Parameters as for :func:`build_and_publish`, with ``part_dirs`` the parts of every
@@ -277,7 +280,7 @@ def publish_parts(part_dirs: Sequence[Path], corpus_manifests: Sequence[pd.DataF
     try:
         write_package(staging, read_parts(part_dirs), name=target.name, version=target.version,
                       limits=target.limits, full_config=target.full_config, inputs=target.inputs,
-                      created_at=created_at, git=git)
+                      created_at=created_at, git=git, subject_sizes=subject_sizes)
         status = publish_directory(staging, target.destination)
     finally:
         shutil.rmtree(staging, ignore_errors=True)
@@ -291,7 +294,8 @@ def build_and_publish(samples: pd.DataFrame, corpus_manifests: Sequence[pd.DataF
                       limits_config: Mapping[str, Any] | None, full_config: Mapping[str, Any], *,
                       models_root: Path | None = None,
                       input_files: Iterable[Path] = (), created_at: str | None = None,
-                      git: Mapping[str, Any] | None = None) -> dict[str, Any]:
+                      git: Mapping[str, Any] | None = None,
+                      subject_sizes: pd.DataFrame | None = None) -> dict[str, Any]:
     """Whole issue-5 stage in memory: samples -> coordinates -> grids -> networks -> package.
 
     The workflow runs the same steps one model joint per job from the samples files
@@ -315,6 +319,8 @@ def build_and_publish(samples: pd.DataFrame, corpus_manifests: Sequence[pd.DataF
         Samples files, hashed into the manifest's ``inputs``.
     created_at, git : optional
         Override provenance (tests).
+    subject_sizes : DataFrame, optional
+        Body size per subject (see :func:`write_package`).
 
     Returns
     -------
@@ -332,9 +338,9 @@ def build_and_publish(samples: pd.DataFrame, corpus_manifests: Sequence[pd.DataF
                       in coords.groupby(coords["corpus"].astype(str), sort=True)], ignore_index=True)
     with tempfile.TemporaryDirectory(prefix="torquelimits-part-") as tmp:
         part = Path(tmp) / "all_joints"
-        write_part(part, fitted, coords, axes, counts, runs, limits["plots"])
+        write_part(part, fitted, coords, axes, counts, runs, limits, subject_sizes)
         return publish_parts([part], corpus_manifests, limits, target.full_config, created_at=created_at,
-                             git=git, target=target)
+                             git=git, subject_sizes=subject_sizes, target=target)
 
 
 def _clip_codes(rows: pd.DataFrame) -> tuple[list[str], list[str], Any, Any]:
