@@ -46,9 +46,10 @@ STAGES = {"ingest": "ingest (per shard)", "manifest": "manifest", "body_model": 
 
 
 def make_subjects(n: int) -> list[tuple[str, float, float, str]]:
-    """``n`` subjects from 1.50 to 1.95 m with BMI 22 to 24.5 (within what the Anny phenotype reaches)."""
+    """``n`` subjects from 1.50 to 1.95 m with BMI 23.2 to 24 (the Anny phenotype reaches only a narrow
+    band of mass at a given height)."""
     heights = np.linspace(1.50, 1.95, n)
-    bmis = np.linspace(22.0, 24.5, n)[np.argsort(np.sin(np.arange(n) * 2.4))]  # mixed, deterministic
+    bmis = np.linspace(23.2, 24.0, n)[np.argsort(np.sin(np.arange(n) * 2.4))]  # mixed, deterministic
     return [(f"b{i + 1:02d}", round(float(h), 3), round(float(b * h * h), 1), "female" if i % 2 else "male")
             for i, (h, b) in enumerate(zip(heights, bmis))]
 
@@ -212,7 +213,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--frames", type=int, default=4_000_000)
     parser.add_argument("--clips", type=int, default=2000)
-    parser.add_argument("--subjects", type=int, default=8)
+    parser.add_argument("--subjects", type=int, default=4)
     parser.add_argument("--shards", type=int, default=2)
     parser.add_argument("--sizes", default="0.25,0.5,1")
     parser.add_argument("--workdir", type=Path, default=Path("/tmp/bench_corpus_scale"))
