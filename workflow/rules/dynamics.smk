@@ -34,6 +34,7 @@ rule clip_summary:
             f"{RESULTS}/{w.corpus}/samples/shard{{s}}_rejected.parquet", s=corpus_shards(w.corpus)
         ),
         manifest_rejected=f"{RESULTS}/{{corpus}}/rejected_clips.parquet",
+        body_rejected=f"{RESULTS}/{{corpus}}/body/rejected_clips.parquet",
     output:
         summary=f"{RESULTS}/{{corpus}}/clip_summary.parquet",
         rejected=f"{RESULTS}/{{corpus}}/all_rejected_clips.parquet",

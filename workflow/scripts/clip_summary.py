@@ -7,7 +7,8 @@ import pandas as pd
 logging.basicConfig(filename=snakemake.log[0], level=logging.INFO, format="%(asctime)s %(message)s")
 summary = pd.concat([pd.read_parquet(p) for p in snakemake.input.clips], ignore_index=True)
 rejected = pd.concat([pd.read_parquet(p).assign(stage=stage) for stage, paths in
-                      (("manifest", [snakemake.input.manifest_rejected]), ("dynamics", snakemake.input.rejected))
+                      (("manifest", [snakemake.input.manifest_rejected]), ("body", [snakemake.input.body_rejected]),
+                       ("dynamics", snakemake.input.rejected))
                       for p in paths], ignore_index=True)
 summary.sort_values("clip").to_parquet(snakemake.output.summary, index=False)
 rejected.to_parquet(snakemake.output.rejected, index=False)

@@ -118,14 +118,15 @@ def anny_body_mesh(phenotype: Mapping[str, float] | None = None, cache_dir: str 
                     source=f"anny {ANNY_RIG} {full}")
 
 
-#: Leg chains (hip, knee, ankle joints) of the CMU skeleton and of the anny ``cmu_mb`` rig.
+#: Leg chains (hip, knee, ankle joints) of the anny ``cmu_mb`` rig and of the canonical skeleton.
 LEG_CHAINS = (("LeftUpLeg", "LeftLeg", "LeftFoot"), ("RightUpLeg", "RightLeg", "RightFoot"))
+CANONICAL_LEG_CHAINS = (("hip_left", "knee_left", "ankle_left"), ("hip_right", "knee_right", "ankle_right"))
 #: Thigh plus shank length as a fraction of stature, Drillis & Contini (1966) as tabulated by
 #: Winter (2009, Fig. 4.1): hip 0.530 H, ankle 0.039 H above the floor.
 LEG_LENGTH_PER_STATURE = 0.530 - 0.039
 
 
-def skeleton_leg_length(skeleton: Skeleton, chains=LEG_CHAINS) -> float:
+def skeleton_leg_length(skeleton: Skeleton, chains=CANONICAL_LEG_CHAINS) -> float:
     """Thigh plus shank length, hip to knee to ankle joint, mean of both legs, m.
 
     Joint-to-joint lengths do not depend on the rest pose: CMU's rest pose spreads the legs by

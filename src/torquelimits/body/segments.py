@@ -24,6 +24,7 @@ from torquelimits.body.mass_properties import (
     linear_transform,
     voxel_mass_properties,
 )
+from torquelimits.core.canonical import CANONICAL_JOINTS, carrier, side_of
 from torquelimits.core.motion import Skeleton, rest_pose
 
 #: Default tissue density, kg/m³ (the paper's value, config key ``density``).
@@ -112,31 +113,44 @@ class BodyModel:
         return self.total_mass / self.height**2
 
 
-#: Mesh segments of the Anny ``cmu_mb`` rig onto the CMU BVH skeleton: identity, except the
-#: finger bone, which CMU BVH conversions name ``LeftHandIndex1`` (e.g. subject 02) or
-#: ``LFingers`` (subject 01) and anny ``LeftHandFinger1``; both aliases are listed.
-CMU_ANNY_SEGMENT_MAP: dict[str, tuple[str, ...]] = {
-    name: (name,) for name in (
-        "Hips", "LHipJoint", "LeftUpLeg", "LeftLeg", "LeftFoot", "LeftToeBase", "RHipJoint",
-        "RightUpLeg", "RightLeg", "RightFoot", "RightToeBase", "LowerBack", "Spine", "Spine1",
-        "Neck", "Neck1", "Head", "LeftShoulder", "LeftArm", "LeftForeArm", "LeftHand", "LThumb",
-        "LeftFingerBase", "RightShoulder", "RightArm", "RightForeArm", "RightHand", "RThumb",
-        "RightFingerBase")
-} | {"LeftHandIndex1": ("LeftHandFinger1",), "RightHandIndex1": ("RightHandFinger1",),
-     "LFingers": ("LeftHandFinger1",), "RFingers": ("RightHandFinger1",)}
-
-#: Contact-point kinds per CMU segment (see :func:`contact_points_of_part`).
-CMU_CONTACT_SEGMENTS: dict[str, str] = {
-    "LeftFoot": "heel_ball", "RightFoot": "heel_ball", "LeftToeBase": "toe",
-    "RightToeBase": "toe", "LeftHand": "palm", "RightHand": "palm",
-    "LeftHandIndex1": "tip", "RightHandIndex1": "tip", "LFingers": "tip", "RFingers": "tip",
-    "LThumb": "tip", "RThumb": "tip",
-}
+#: Mesh segments of the Anny ``cmu_mb`` rig (bones named as in CMU BVH) carried by each
+#: canonical joint (``core.canonical``); the first one's head is the segment's mesh joint.
+CANONICAL_ANNY_SEGMENTS: dict[str, tuple[str, ...]] = {"pelvis": ("Hips", "LHipJoint", "RHipJoint"),
+    "spine_lower": ("LowerBack",), "spine_middle": ("Spine",), "spine_upper": ("Spine1",),
+    "neck": ("Neck",), "neck_upper": ("Neck1",), "head": ("Head",)} | {
+    f"{part}_{side}": tuple(name.format(S=long, s=short) for name in names)
+    for side, long, short in (("left", "Left", "L"), ("right", "Right", "R"))
+    for part, names in (("hip", ("{S}UpLeg",)), ("knee", ("{S}Leg",)), ("ankle", ("{S}Foot",)),
+                        ("toe", ("{S}ToeBase",)), ("clavicle", ("{S}Shoulder",)), ("shoulder", ("{S}Arm",)),
+                        ("elbow", ("{S}ForeArm",)),
+                        ("wrist", ("{S}Hand", "{s}Thumb", "{S}FingerBase", "{S}HandFinger1")))}
 
 
-#: Segments whose sole is level at rest in both the mesh and the CMU skeleton (see
+def canonical_segment_map(skeleton_names: Sequence[str],
+                          segments: Mapping[str, Sequence[str]] = CANONICAL_ANNY_SEGMENTS
+                          ) -> dict[str, tuple[str, ...]]:
+    """Mesh segments per canonical skeleton bone: a canonical joint the skeleton lacks (CMU
+    Daz has no ``spine_middle``, SFU no ``neck_upper``) hands its mesh to the joint that
+    carries it (:func:`torquelimits.core.canonical.carrier`), so no mesh is dropped."""
+    present = set(skeleton_names)
+    unknown = sorted(present - set(CANONICAL_JOINTS))
+    if unknown:
+        raise BodyModelError(f"skeleton bones {unknown} are not canonical joints; read clips with "
+                             "torquelimits.ingest.corpus.read_clip, which maps every family onto them")
+    out: dict[str, list[str]] = {name: [] for name in skeleton_names}
+    for canonical in CANONICAL_JOINTS:
+        out[carrier(canonical, present)] += list(segments.get(canonical, ()))
+    return {name: tuple(v) for name, v in out.items()}
+
+
+#: Contact-point kinds per canonical segment (see :func:`contact_points_of_part`).
+CANONICAL_CONTACT_SEGMENTS: dict[str, str | tuple[str, ...]] = {
+    "ankle_left": "heel_ball", "ankle_right": "heel_ball", "toe_left": "toe", "toe_right": "toe",
+    "wrist_left": ("palm", "tip"), "wrist_right": ("palm", "tip")}
+
+#: Segments whose sole is level at rest in both the mesh and the canonical skeleton (see
 #: :func:`build_body_model`).
-CMU_LEVEL_SEGMENTS: tuple[str, ...] = ("LeftFoot", "RightFoot", "LeftToeBase", "RightToeBase")
+CANONICAL_LEVEL_SEGMENTS: tuple[str, ...] = ("ankle_left", "ankle_right", "toe_left", "toe_right")
 
 
 def segment_faces(faces: np.ndarray, weights: np.ndarray) -> np.ndarray:
@@ -246,7 +260,7 @@ def build_body_model(
     density: float = DEFAULT_DENSITY,
     subject: str = "",
     contact_segments: Mapping[str, str] | None = None,
-    lateral_pair: tuple[str, str] | None = ("LeftUpLeg", "RightUpLeg"),
+    lateral_pair: tuple[str, str] | None = ("hip_left", "hip_right"),
     min_bone_length: float = 0.01,
     max_stretch: float = 1.5,
     voxel_size: float = DEFAULT_VOXEL_SIZE,
@@ -284,7 +298,8 @@ def build_body_model(
     density : float, kg/m³
     subject : str
     contact_segments : skeleton bone -> contact kind (``heel_ball``, ``toe``, ``palm``, ``tip``);
-        default :data:`CMU_CONTACT_SEGMENTS`, bones absent from the skeleton are ignored
+        default :data:`CANONICAL_CONTACT_SEGMENTS`, a tuple of kinds
+        for several, bones absent from the skeleton are ignored
     lateral_pair : (left, right) skeleton bones whose joints fix the left-right direction;
         None: the mesh already faces like the skeleton (no rotation (1)), forward taken as -Y
     min_bone_length : float, m
@@ -292,7 +307,7 @@ def build_body_model(
         report keeps the unclipped ratio
     voxel_size : float, m, voxel edge of the interior partition (:func:`segment_mass_properties`)
     level_segments : skeleton bones that stand flat on the ground both in the mesh and in the
-        skeleton's rest pose (the feet); default :data:`CMU_LEVEL_SEGMENTS`. Their rotation (2)
+        skeleton's rest pose (the feet); default :data:`CANONICAL_LEVEL_SEGMENTS`. Their rotation (2)
         and stretch (3) use the horizontal projections of the bones only, so the sole stays
         level: the rigs place the toe joint at different heights (CMU 02's ankle-to-toe bone
         slopes 14°, anny's 18°), and following that slope would tilt the sole by several
@@ -314,7 +329,7 @@ def build_body_model(
         For a non-closed mesh or part, a bone or mesh segment missing from the map.
     """
     _check_map(mesh, skeleton, segment_map)
-    level = set(CMU_LEVEL_SEGMENTS if level_segments is None else level_segments)
+    level = set(CANONICAL_LEVEL_SEGMENTS if level_segments is None else level_segments)
     props, volume_factor = segment_mass_properties(mesh, density, voxel_size)
     face_segment = segment_faces(mesh.faces, mesh.weights)
     mesh_index = {name: b for b, name in enumerate(mesh.segment_names)}
@@ -383,9 +398,9 @@ def build_body_model(
                          length_ratio=ratio[j], alignment_deg=angle, mass=mass[j]))
 
     contacts: dict[str, np.ndarray] = {}
-    kinds = CMU_CONTACT_SEGMENTS if contact_segments is None else contact_segments
+    kinds = CANONICAL_CONTACT_SEGMENTS if contact_segments is None else contact_segments
     forward = np.array([0.0, -1.0, 0.0]) if left < 0 else _skeleton_forward(rest, left, right)
-    for name, kind in kinds.items():
+    for name, segment_kinds in kinds.items():
         if name not in skeleton.names:
             continue
         j = skeleton.index(name)
@@ -397,12 +412,12 @@ def build_body_model(
         offset = mesh.vertices[vertex_ids] - origins[j]
         local = offset @ transforms[j].T - shifts[j]
         standing = offset @ global_rotation.T
-        side = 1.0 if name.startswith(("Left", "L")) else -1.0
+        side = side_of(name) or (1.0 if name.startswith(("Left", "L", "left")) else -1.0)
         # Feet are chosen on the standing mesh (flat sole); palm and tips where the segment
         # ends up in the rest pose (the hand's orientation comes from the skeleton's T-pose).
-        chosen = contact_points_of_part(standing if kind in ("heel_ball", "toe") else local,
-                                        kind, forward, side)
-        contacts[name] = local[chosen]
+        chosen = [contact_points_of_part(standing if kind in ("heel_ball", "toe") else local, kind, forward, side)
+                  for kind in ((segment_kinds,) if isinstance(segment_kinds, str) else segment_kinds)]
+        contacts[name] = local[np.unique(np.concatenate(chosen))]
 
     model = BodyModel(
         names=tuple(skeleton.names), parents=skeleton.parents.copy(), mass=mass, com=com,

@@ -1,6 +1,7 @@
 """One rigid-body model per subject of a corpus: choose the body mesh, fit it, map it.
 
-BVH corpora (CMU skeleton) get an Anny ``cmu_mb`` body whose phenotype comes from the
+Clips arrive on the canonical skeleton (``ingest.retarget``). BVH and ASF/AMC corpora get an
+Anny ``cmu_mb`` body whose phenotype comes from the
 corpus's subjects table (height, mass, gender) or, without a height, from the skeleton's leg
 length (:func:`torquelimits.body.anny.fit_anny_phenotype`). AMASS corpora get the SMPL-family
 body of the corpus's model file (``corpus["body_model"]``) shaped by the clip's ``betas``, the
@@ -14,7 +15,7 @@ there, and reading every clip again here would repeat the manifest stage's work.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -23,13 +24,13 @@ import numpy as np
 import pandas as pd
 
 from torquelimits.body.segments import (
-    CMU_ANNY_SEGMENT_MAP,
     DEFAULT_DENSITY,
     DEFAULT_VOXEL_SIZE,
     BodyMesh,
     BodyModel,
     BodyModelError,
     build_body_model,
+    canonical_segment_map,
 )
 from torquelimits.body.smpl import smpl_body_mesh
 from torquelimits.core.motion import MotionError, Skeleton
@@ -165,7 +166,7 @@ def _anny_body(skeleton: Skeleton, info: SubjectInfo, body_config: Mapping[str, 
     return anny_body_mesh(phenotype, body_config.get("cache_dir"), anny_data_dir), phenotype
 
 
-def _smpl_body(skeleton: Skeleton, betas: np.ndarray, model_path: str, clip: str) -> BodyMesh:
+def _smpl_body(joint_names: tuple[str, ...], betas: np.ndarray, model_path: str, clip: str) -> BodyMesh:
 
     model = load_smpl_model(model_path)
     # As torquelimits.ingest.amass.shaped_joints does: AMASS stores 16 betas, models carry 10 or more,
@@ -173,7 +174,7 @@ def _smpl_body(skeleton: Skeleton, betas: np.ndarray, model_path: str, clip: str
     n_shape = model["shapedirs"].shape[2]
     betas = np.asarray(betas, dtype=float).ravel()[:n_shape]
     return smpl_body_mesh(model, betas, source=f"{model_path} with the betas of {clip}",
-                          segment_names=skeleton.names)
+                          segment_names=joint_names)
 
 
 def build_subject_model(subject: str, clip_path: str, corpus: Mapping[str, Any],
@@ -204,24 +205,19 @@ def build_subject_model(subject: str, clip_path: str, corpus: Mapping[str, Any],
         if fmt == "amass":
             if "betas" not in motion.meta:
                 raise BodyModelError(f"{clip_path}: the reader gave no betas")
-            mesh = _smpl_body(skeleton, motion.meta["betas"], str(corpus["body_model"]), clip_path)
-            names = skeleton.names
+            # The SMPL mesh has one segment per file joint; each goes to the canonical segment
+            # that carries that joint (hands and face joints to the wrist and head).
+            carriers = motion.meta["joint_carriers"]
+            mesh = _smpl_body(tuple(carriers), motion.meta["betas"], str(corpus["body_model"]), clip_path)
+            segment_map = {name: tuple(f for f, c in carriers.items() if c == name) for name in skeleton.names}
             phenotype: dict[str, float] = {}
-            model, bones = build_body_model(
-                mesh, skeleton, {name: (name,) for name in names}, density=density, subject=subject,
-                contact_segments={names[j]: kind for j, kind in SMPL_CONTACTS.items() if j < len(names)},
-                lateral_pair=(names[SMPL_LEFT_HIP], names[SMPL_RIGHT_HIP]), voxel_size=voxel_size,
-                level_segments=[names[j] for j in SMPL_LEVEL if j < len(names)])
-        elif fmt == "bvh":
-            unknown = [name for name in skeleton.names if name not in CMU_ANNY_SEGMENT_MAP]
-            if unknown:  # before the (slow) phenotype fit, which needs the CMU leg bones
-                raise BodyModelError(f"skeleton bone {unknown[0]!r} is not in the segment map of the "
-                                     f"anny cmu_mb body (unknown bones: {unknown})")
+        elif fmt in ("bvh", "asf"):
             mesh, phenotype = _anny_body(skeleton, info or SubjectInfo(), body_config, density)
-            model, bones = build_body_model(mesh, skeleton, CMU_ANNY_SEGMENT_MAP, density=density,
-                                            subject=subject, voxel_size=voxel_size)
+            segment_map = canonical_segment_map(skeleton.names)
         else:
             raise BodyModelError(f"unknown corpus format {fmt!r}")
+        model, bones = build_body_model(mesh, skeleton, segment_map, density=density, subject=subject,
+                                        voxel_size=voxel_size)
     except (BodyModelError, SMPLModelError, MotionError, OSError) as error:  # say which subject and file
         raise BodyModelError(f"subject {subject} ({clip_path}): cannot build the body model: {error}") from error
     report = SubjectReport(subject=subject, clip=clip_path, body_source=mesh.source, phenotype=phenotype,
@@ -229,7 +225,8 @@ def build_subject_model(subject: str, clip_path: str, corpus: Mapping[str, Any],
     return model, report
 
 
-def build_subject_models(manifest: pd.DataFrame, corpus: Mapping[str, Any], body_config: Mapping[str, Any]
+def build_subject_models(manifest: pd.DataFrame, corpus: Mapping[str, Any], body_config: Mapping[str, Any],
+                         on_error: Callable[[str, BodyModelError], None] | None = None
                          ) -> tuple[list[BodyModel], list[SubjectReport]]:
     """Body models of every subject of a manifest, subjects in sorted order.
 
@@ -239,6 +236,8 @@ def build_subject_models(manifest: pd.DataFrame, corpus: Mapping[str, Any], body
     corpus : corpus config entry; its ``subjects`` CSV (or null) gives height_m, mass_kg, gender
     body_config : the ``body`` config: density (kg/m³, default 985), cache_dir, anny_data_dir,
         voxel_size (m, default 0.004)
+    on_error : called with (subject, error) for a subject whose body cannot be built, which
+        is then left out; None: the error is raised
 
     Returns
     -------
@@ -248,8 +247,14 @@ def build_subject_models(manifest: pd.DataFrame, corpus: Mapping[str, Any], body
     table = read_subjects_table(corpus["subjects"]) if corpus.get("subjects") else {}
     models, reports = [], []
     for subject, (path, clip_id) in _first_clips(manifest).items():
-        model, report = build_subject_model(subject, path, corpus, body_config, table.get(subject),
-                                            clip_id=clip_id)
+        try:
+            model, report = build_subject_model(subject, path, corpus, body_config, table.get(subject),
+                                                clip_id=clip_id)
+        except BodyModelError as error:
+            if on_error is None:
+                raise
+            on_error(subject, error)
+            continue
         models.append(model)
         reports.append(report)
     return models, reports

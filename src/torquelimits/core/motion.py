@@ -180,6 +180,27 @@ def rest_height(skeleton: Skeleton) -> float:
     return float(z.max() - z.min())
 
 
+def standing_height(motion: Motion, percentile: float = 90.0) -> float:
+    """Standing height measured on the motion itself, m, whatever the rest pose.
+
+    Per frame, the height of the top of the head (the ``head`` segment's End Site, else its
+    joint; without a ``head`` joint, the highest point) above the lowest point of the body
+    (joints and End Sites); the ``percentile`` of that over the clip, so that crouched,
+    kneeling or airborne frames do not set it, as long as the subject stands upright in more
+    than a tenth of the clip.
+    """
+    skeleton = motion.skeleton
+    positions, orientations = forward_kinematics(skeleton, motion.root_position, motion.rotations)
+    tips = segment_tips(skeleton, positions, orientations)
+    points = np.concatenate([positions, tips[:, ~np.isnan(tips[0, :, 0])]], axis=1)
+    if "head" in skeleton.names:
+        h = skeleton.index("head")
+        top = tips[:, h, 2] if not np.isnan(tips[0, h, 0]) else positions[:, h, 2]
+    else:
+        top = points[..., 2].max(axis=1)
+    return float(np.percentile(top - points[..., 2].min(axis=1), percentile))
+
+
 #: Plausible range of frame rates for motion capture, Hz.
 FRAME_RATE_RANGE = (10.0, 2000.0)
 #: Plausible adult standing heights, m; outside it the length unit is almost surely wrong.
@@ -212,7 +233,7 @@ def check_motion(motion: Motion, min_frames: int = 3) -> None:
     norms = np.linalg.norm(motion.rotations, axis=-1)
     if np.abs(norms - 1.0).max() > 1e-6:
         raise MotionError(f"{where}: rotations are not unit quaternions")
-    height = rest_height(motion.skeleton)
+    height = standing_height(motion)
     if not HEIGHT_RANGE[0] <= height <= HEIGHT_RANGE[1]:
         raise MotionError(f"{where}: standing height {height:.3f} m is outside {HEIGHT_RANGE} m; "
                           "is the corpus length unit right?")

@@ -4,7 +4,9 @@ A corpus config (one entry of ``corpora`` in ``config.yaml``) has ``name``, ``pa
 ``format`` (``bvh`` or ``amass``), ``length_unit`` (m per file unit, BVH), ``up_axis``,
 ``frame_rate`` (null: from the file), ``drop_first_frame`` (``auto``, true, false),
 ``body_model`` (AMASS: SMPL-family model file), ``subjects`` (optional CSV: subject,
-height_m, mass_kg, gender) and ``shards``.
+height_m, mass_kg, gender), ``joint_map`` (``auto``, a skeleton family or a user map, see
+``ingest.families``) and ``shards``. Every clip is carried onto the canonical skeleton on
+reading (``ingest.retarget``).
 """
 
 from __future__ import annotations
@@ -17,16 +19,19 @@ import numpy as np
 import pandas as pd
 
 from torquelimits.ingest.amass import read_amass
+from torquelimits.ingest.asf import read_asf_amc
 from torquelimits.ingest.bvh import read_bvh
+from torquelimits.ingest.retarget import canonical_motion
 from torquelimits.core.motion import Motion, MotionError, check_motion
 
-CLIP_SUFFIXES = {"bvh": (".bvh",), "amass": (".npz",)}
+CLIP_SUFFIXES = {"bvh": (".bvh",), "amass": (".npz",), "asf": (".amc",)}
 MANIFEST_COLUMNS = ["clip_id", "path", "sha256", "frames", "frame_rate", "duration", "subject", "shard"]
 
 
 def read_clip(path: str | Path, corpus: dict[str, Any], clip_id: str | None = None,
               subject: str | None = None) -> Motion:
-    """Read one clip of a corpus and check it (:func:`~torquelimits.core.motion.check_motion`).
+    """Read one clip of a corpus onto the canonical skeleton and check it
+    (:func:`~torquelimits.core.motion.check_motion`).
 
     Raises
     ------
@@ -43,8 +48,12 @@ def read_clip(path: str | Path, corpus: dict[str, Any], clip_id: str | None = No
             raise MotionError(f"{path}: corpus {corpus.get('name')!r} has format amass but no body_model file")
         motion = read_amass(path, corpus["body_model"], frame_rate=corpus.get("frame_rate"),
                             clip_id=clip_id, subject=subject)
+    elif fmt == "asf":
+        motion = read_asf_amc(path, skeleton_path=corpus.get("skeleton"), up_axis=corpus.get("up_axis", "y"),
+                              frame_rate=corpus.get("frame_rate"), clip_id=clip_id, subject=subject)
     else:
         raise MotionError(f"{path}: unknown corpus format {fmt!r}")
+    motion = canonical_motion(motion, corpus.get("joint_map", "auto"))
     check_motion(motion)
     return motion
 

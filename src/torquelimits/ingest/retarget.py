@@ -1,0 +1,190 @@
+"""Carry a clip from its file skeleton onto the canonical skeleton (``core.canonical``).
+
+The canonical motion keeps the file's world geometry and replaces its joint frames:
+
+* **Joints.** Each file joint mapped by the family preset (``ingest.families``) becomes a
+  canonical joint; its canonical parent is its nearest mapped file ancestor. Unmapped joints
+  (fingers, twist bones, eyes, end sites, helper roots) are merged into the canonical segment
+  that carries them: they add no joint, their tips count for the segment's extent, and the
+  body stage gives the mesh they cover to that segment.
+* **Frames.** Canonical segment j has world orientation G_j(t) = O_f(t) R_j, with O_f the
+  world orientation of its file joint and R_j a constant rotation chosen from geometry, not
+  from the file's all-zero pose: R_pelvis turns the canonical axes (X left, Z up) onto the
+  pelvis's own hip-to-hip and hips-to-spine directions, and every other R_j is the smallest
+  rotation that turns the segment's canonical rest direction (``REST_DIRECTIONS``, seen in
+  the pelvis axes) onto its bone as the file measures it (to the next canonical joint of its
+  chain, or to its farthest carried point). The canonical rest pose is then the canonical T
+  pose whatever the file's rest pose, and each bone points along its rest direction in its
+  own frame. What geometry cannot fix is the twist of a segment about its own bone; it is
+  taken from the file's frame (smallest rotation), so two corpora whose rest frames differ by
+  a twist about a bone agree on every bone direction, on the hinge angles and on torque
+  magnitudes, but not on the ball joints' rotation angle (see ``docs/decisions.md``).
+* **Offsets.** The canonical offset of j is the median over frames of its file joint's
+  position in the canonical parent frame. Merged joints that do not move (CMU's
+  ``LHipJoint``, CC's ``CC_Base_Pelvis``) make it exact; merged joints that move make it an
+  approximation whose size is reported as ``meta["offset_spread_m"]``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from torquelimits.core.canonical import CANONICAL_JOINTS, CHAIN_NEXT, REST_DIRECTIONS
+from torquelimits.core.motion import Motion, MotionError, Skeleton, forward_kinematics, segment_tips
+from torquelimits.ingest.families import resolve_joint_map
+
+
+def smallest_rotation(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Rotation matrix of the smallest rotation taking direction ``a`` onto ``b`` (both (3,))."""
+    a = a / np.linalg.norm(a)
+    b = b / np.linalg.norm(b)
+    axis = np.cross(a, b)
+    s, c = np.linalg.norm(axis), float(a @ b)
+    if s < 1e-12:
+        if c > 0:
+            return np.eye(3)
+        perp = np.cross(a, [1.0, 0.0, 0.0] if abs(a[0]) < 0.9 else [0.0, 1.0, 0.0])
+        return Rotation.from_rotvec(np.pi * perp / np.linalg.norm(perp)).as_matrix()
+    return Rotation.from_rotvec(axis / s * np.arctan2(s, c)).as_matrix()
+
+
+def _local_median(orientation: np.ndarray, vectors: np.ndarray) -> np.ndarray:
+    """Median over frames of world vectors (T, 3) expressed in frames (T, 3, 3): (3,)."""
+    return np.median(np.einsum("tba,tb->ta", orientation, vectors), axis=0)
+
+
+def carriers(skeleton: Skeleton, mapping: dict[str, str]) -> list[int]:
+    """Index of the nearest mapped ancestor-or-self of every file joint (-1: none, above the pelvis)."""
+    out = []
+    for j in range(skeleton.n_joints):
+        k = j
+        while k >= 0 and skeleton.names[k] not in mapping:
+            k = int(skeleton.parents[k])
+        out.append(k)
+    return out
+
+
+def canonical_motion(motion: Motion, joint_map: Any = "auto") -> Motion:
+    """The clip on the canonical skeleton (see the module docstring).
+
+    Parameters
+    ----------
+    motion : Motion on its file skeleton (Z up, metres)
+    joint_map : "auto", a family name or a user map (:func:`~torquelimits.ingest.families.resolve_joint_map`)
+
+    Returns
+    -------
+    Motion whose skeleton joints are canonical names in canonical order; ``meta`` adds
+    ``family``, ``joint_carriers`` (file joint -> canonical segment that carries it) and
+    ``offset_spread_m`` (largest deviation of a canonical offset over the clip, m)
+
+    Raises
+    ------
+    MotionError
+        Naming the file, for an unknown family, missing required joints, or a hierarchy whose
+        canonical parents are not canonical ancestors (e.g. a knee below the spine).
+    """
+    where = motion.source or motion.clip_id or "<motion>"
+    skeleton = motion.skeleton
+    try:
+        mapping, family = resolve_joint_map(skeleton.names, joint_map)
+    except MotionError as error:
+        raise MotionError(f"{where}: {error}") from None
+    file_index = {canonical: skeleton.index(name) for name, canonical in mapping.items()}
+    names = tuple(c for c in CANONICAL_JOINTS if c in file_index)
+    carrier_of = carriers(skeleton, mapping)
+    if carrier_of[file_index["pelvis"]] != file_index["pelvis"] or any(
+            skeleton.names[k] not in mapping for k in [file_index[n] for n in names]):
+        raise MotionError(f"{where}: family {family}: bad joint map")
+    parents = []
+    for name in names:
+        f = int(skeleton.parents[file_index[name]])
+        up = carrier_of[f] if f >= 0 else -1
+        parent = mapping[skeleton.names[up]] if up >= 0 else None
+        if name == "pelvis":
+            if parent is not None:
+                raise MotionError(f"{where}: family {family}: the pelvis ({skeleton.names[file_index[name]]}) "
+                                  f"lies below {parent!r}")
+            parents.append(-1)
+            continue
+        expected = _expected_parent(name, set(names))
+        if parent != expected:
+            raise MotionError(f"{where}: family {family}: {name} ({skeleton.names[file_index[name]]}) hangs below "
+                              f"{parent!r}, expected {expected!r}")
+        parents.append(names.index(parent))
+
+    positions, orientations = forward_kinematics(skeleton, motion.root_position, motion.rotations)
+    tips = segment_tips(skeleton, positions, orientations)
+    f = [file_index[n] for n in names]
+    p, o = positions[:, f], orientations[:, f]
+
+    # Pelvis frame from the hips and the spine, in the pelvis joint's own frame.
+    hip_l, hip_r, spine = (names.index(n) for n in ("hip_left", "hip_right", "spine_lower"))
+    lateral = _local_median(o[:, 0], p[:, hip_l] - p[:, hip_r])
+    up = _local_median(o[:, 0], p[:, spine] - 0.5 * (p[:, hip_l] + p[:, hip_r]))
+    x = lateral / np.linalg.norm(lateral)
+    z = up - (up @ x) * x
+    if np.linalg.norm(z) < 1e-6 * np.linalg.norm(up):
+        raise MotionError(f"{where}: the spine is in line with the hips; the pelvis has no up direction")
+    z /= np.linalg.norm(z)
+    pelvis_axes = np.column_stack([x, np.cross(z, x), z])
+    rest = {0: pelvis_axes}
+    tip_points = {}
+    for k, name in enumerate(names):
+        bone, tip = _bone(k, name, names, p, o, positions, tips, carrier_of, f)
+        tip_points[k] = tip
+        if k:
+            if bone is None or np.linalg.norm(bone) < 1e-6:
+                rest[k] = pelvis_axes  # nothing to align with: the pelvis's axes
+            else:
+                rest[k] = smallest_rotation(pelvis_axes @ REST_DIRECTIONS[name], bone) @ pelvis_axes
+    r = np.stack([rest[k] for k in range(len(names))])  # (J, 3, 3)
+    g = o @ r  # canonical world orientations (T, J, 3, 3)
+    local = np.empty_like(g)
+    local[:, 0] = g[:, 0]
+    offsets = np.zeros((len(names), 3))
+    spread = 0.0
+    for k in range(1, len(names)):
+        q = parents[k]
+        local[:, k] = np.swapaxes(g[:, q], 1, 2) @ g[:, k]
+        rel = np.einsum("tba,tb->ta", g[:, q], p[:, k] - p[:, q])
+        offsets[k] = np.median(rel, axis=0)
+        spread = max(spread, float(np.linalg.norm(rel - offsets[k], axis=1).max()))
+    children = set(parents)
+    end_offsets = np.zeros((len(names), 3))
+    for k in range(len(names)):
+        if k not in children and tip_points[k] is not None:
+            end_offsets[k] = r[k].T @ tip_points[k]
+    rotations = Rotation.from_matrix(local.reshape(-1, 3, 3)).as_quat().reshape(motion.n_frames, len(names), 4)
+    meta = dict(motion.meta, family=family, offset_spread_m=spread,
+                joint_carriers={skeleton.names[j]: (mapping[skeleton.names[c]] if c >= 0 else "pelvis")
+                                for j, c in enumerate(carrier_of)})
+    return Motion(Skeleton(names, np.array(parents), offsets, end_offsets), p[:, 0].copy(), rotations,
+                  motion.frame_rate, motion.clip_id, motion.subject, motion.source, meta)
+
+
+def _expected_parent(name: str, present: set[str]) -> str | None:
+    from torquelimits.core.canonical import nearest_present_parent
+
+    return nearest_present_parent(name, present)
+
+
+def _bone(k: int, name: str, names: tuple[str, ...], p: np.ndarray, o: np.ndarray, positions: np.ndarray,
+          tips: np.ndarray, carrier_of: list[int], f: list[int]) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """Bone vector of canonical joint k in its file joint's frame (median over frames), and the
+    farthest point it carries (its tip) in the same frame; None where there is none."""
+    nxt = next((names.index(c) for c in CHAIN_NEXT.get(name, ()) if c in names), None)
+    carried = [j for j, c in enumerate(carrier_of) if c == f[k]]
+    points = [positions[:, j] for j in carried if j != f[k]]
+    points += [tips[:, j] for j in carried if not np.isnan(tips[0, j, 0])]
+    tip = None
+    if points:
+        local = np.stack([_local_median(o[:, k], pt - p[:, k]) for pt in points])
+        far = local[np.argmax(np.linalg.norm(local, axis=1))]
+        tip = far if np.linalg.norm(far) > 1e-9 else None
+    if nxt is not None:
+        return _local_median(o[:, k], p[:, nxt] - p[:, k]), tip
+    return tip, tip
