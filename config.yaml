@@ -21,6 +21,7 @@ corpora:
     frame_rate: null        # null: from the file; a number overrides it (Hz)
     drop_first_frame: auto  # auto | true | false: a reference pose in frame 0
     body_model: null        # AMASS only: SMPL-family model file (.npz or .pkl)
+    joint_map: auto         # skeleton family: auto-detected, a family name, or a map of your own (README)
     subjects: results/demo_corpus/subjects.csv   # optional: subject,height_m,mass_kg,gender
     shards: 2               # jobs per stage for this corpus (one per shard, never per clip)
 
@@ -58,6 +59,18 @@ qp:
 limits:
   qp_status_used: [ok, no_contact]
   pool_mirrored_sides: false
+  joints:                 # model joint -> kind and per-side canonical joint (see README, "Canonical joints")
+    knee: {kind: hinge, sides: {left: knee_left, right: knee_right}}
+    elbow: {kind: hinge, sides: {left: elbow_left, right: elbow_right}}
+    hip: {kind: ball, sides: {left: hip_left, right: hip_right}}
+    shoulder: {kind: ball, sides: {left: shoulder_left, right: shoulder_right}}
+    ankle: {kind: ball, sides: {left: ankle_left, right: ankle_right}}
+    wrist: {kind: ball, sides: {left: wrist_left, right: wrist_right}}
+    spine_lower: {kind: ball, sides: {center: spine_lower}}
+    spine_middle: {kind: ball, sides: {center: spine_middle}, optional: true}
+    spine_upper: {kind: ball, sides: {center: spine_upper}, optional: true}
+    neck_lower: {kind: ball, sides: {center: neck}, optional: true}
+    neck_upper: {kind: ball, sides: {center: neck_upper}, optional: true}
   grid:
     angle_bins: 29
     velocity_bins: 24

@@ -104,8 +104,8 @@ def test_table_mirrored_sides_filtering_and_pooling():
     flexion = 0.8 + 0.7 * np.sin(2 * np.pi * t)
     torque = 20.0 * np.cos(2 * np.pi * t)
     # Mirrored skeleton: the left knee flexes about +x, the right knee about -x.
-    data = {"LeftLeg": _knee_data(flexion, np.array([1.0, 0, 0]), torque),
-            "RightLeg": _knee_data(flexion, np.array([-1.0, 0, 0]), torque),
+    data = {"knee_left": _knee_data(flexion, np.array([1.0, 0, 0]), torque),
+            "knee_right": _knee_data(flexion, np.array([-1.0, 0, 0]), torque),
             "LeftUpLeg": (np.tile([0.0, 0.6, 0.8], (n, 1)), np.tile([0, 0, 2.0], (n, 1)),
                           np.tile([30.0, 40.0, 0.0], (n, 1)))}
     status = np.full(n, "ok", dtype=object)
@@ -113,7 +113,7 @@ def test_table_mirrored_sides_filtering_and_pooling():
     status[10:20] = "no_contact"
     samples = samples_table(data, qp_status=np.tile(status, 1))
     samples.loc[samples.index[25], "tau_x"] = np.nan  # a LeftLeg row
-    joints = {"knee": {"kind": "hinge", "sides": {"left": "LeftLeg", "right": "RightLeg"}},
+    joints = {"knee": {"kind": "hinge", "sides": {"left": "knee_left", "right": "knee_right"}},
               "hip": {"kind": "ball", "sides": {"left": "LeftUpLeg"}}}
     coords, axes, counts = jc.joint_coordinate_table(samples, joints)
     assert counts == {"rows_in": 3 * n, "dropped_qp_status": 30, "dropped_nan": 1,
@@ -139,19 +139,19 @@ def test_table_mirrored_sides_filtering_and_pooling():
 
 def test_bad_input_names_the_joint():
     n = 50
-    samples = samples_table({"LeftLeg": _knee_data(np.linspace(0, 1, n), np.array([1.0, 0, 0]),
+    samples = samples_table({"knee_left": _knee_data(np.linspace(0, 1, n), np.array([1.0, 0, 0]),
                                                    np.zeros(n))})
-    with pytest.raises(ValueError, match="RightLeg"):
+    with pytest.raises(ValueError, match="knee_right"):
         jc.joint_coordinate_table(samples, {"knee": {"kind": "hinge", "sides": {
-            "left": "LeftLeg", "right": "RightLeg"}}})
+            "left": "knee_left", "right": "knee_right"}}})
     with pytest.raises(ValueError, match="kind"):
-        jc.parse_joint_config({"knee": {"kind": "saddle", "sides": {"left": "LeftLeg"}}})
+        jc.parse_joint_config({"knee": {"kind": "saddle", "sides": {"left": "knee_left"}}})
     with pytest.raises(ValueError, match="lacks columns"):
         jc.filter_samples(samples.drop(columns=["tau_z"]))
-    with pytest.raises(ValueError, match="LeftLeg"):
+    with pytest.raises(ValueError, match="knee_left"):
         still = samples.copy()
         still[["rot_x", "rot_y", "rot_z"]] = 0.0
-        jc.joint_coordinate_table(still, {"knee": {"kind": "hinge", "sides": {"left": "LeftLeg"}}})
+        jc.joint_coordinate_table(still, {"knee": {"kind": "hinge", "sides": {"left": "knee_left"}}})
 
 
 def test_default_config_covers_cmu_joints():
@@ -176,7 +176,7 @@ def test_cmu_walk_knee_axis_and_flexion_range():
     hip_axis = (motion.skeleton.offsets[names.index("LeftUpLeg")]
                 - motion.skeleton.offsets[names.index("RightUpLeg")])
     lateral = hip_axis / np.linalg.norm(hip_axis)  # left-right axis of the rest pose
-    for joint in ("LeftLeg", "RightLeg"):
+    for joint in ("knee_left", "knee_right"):
         rot = Rotation.from_quat(motion.rotations[:, names.index(joint)]).as_rotvec()
         axis = jc.orient_flexion_axis(rot, jc.principal_rotation_axis(rot))
         assert abs(axis @ lateral) > 0.9, (joint, axis)

@@ -16,7 +16,7 @@ from torquelimits.limits import networks as ln
 from torquelimits.package import build as mp
 
 SCRIPT = Path(__file__).resolve().parents[1] / "workflow" / "scripts" / "build_limits.py"
-JOINTS = {"knee": {"kind": "hinge", "sides": {"left": "LeftLeg", "right": "RightLeg"}},
+JOINTS = {"knee": {"kind": "hinge", "sides": {"left": "knee_left", "right": "knee_right"}},
           "hip": {"kind": "ball", "sides": {"left": "LeftUpLeg"}}}
 
 
@@ -33,7 +33,7 @@ def _samples(n: int = 4000) -> pd.DataFrame:
     """Mirrored knees about +/-x and a hip, with torque rising with flexion."""
     rng = np.random.default_rng(0)
     parts = []
-    for joint, axis in (("LeftLeg", [1.0, 0, 0]), ("RightLeg", [-1.0, 0, 0]),
+    for joint, axis in (("knee_left", [1.0, 0, 0]), ("knee_right", [-1.0, 0, 0]),
                         ("LeftUpLeg", [0.0, 0.6, 0.8])):
         axis = np.array(axis)
         flexion = rng.uniform(-0.05, 2.0, n)
@@ -185,7 +185,7 @@ def test_pooled_mirrored_sides_give_one_model_per_limit():
     assert [f.filename for f in fitted] == ["knee_pooled_flexion.onnx", "knee_pooled_extension.onnx"]
     assert fitted[0].summary["n_samples"] == 2 * (1500 - 30)
     meta = ln.onnx_metadata(fitted[0].onnx_bytes)
-    assert meta["skeleton_joints"] == "LeftLeg,RightLeg"
+    assert meta["skeleton_joints"] == "knee_left,knee_right"
     assert len(json.loads(meta["hinge_axes_segment_frame"])) == 2
 
 

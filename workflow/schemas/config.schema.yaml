@@ -29,12 +29,23 @@ properties:
       properties:
         name: {type: string, pattern: "^[A-Za-z0-9_-]+$"}
         path: {type: string}
-        format: {enum: [bvh, amass]}
+        format: {enum: [bvh, amass, asf], description: "bvh, amass (.npz) or asf (.amc clips with their .asf skeleton)."}
         length_unit: {type: number, exclusiveMinimum: 0, default: 1.0, description: m per file length unit (BVH).}
         up_axis: {enum: [y, z], default: y}
         frame_rate: {type: [number, "null"], exclusiveMinimum: 0, default: null}
         drop_first_frame: {enum: [auto, true, false], default: auto}
         body_model: {type: [string, "null"], default: null, description: SMPL-family model file (AMASS).}
+        skeleton: {type: [string, "null"], default: null, description: "ASF skeleton file (asf; null: <subject>.asf beside each clip)."}
+        joint_map:
+          description: "Skeleton family (auto = detect from the hierarchy) or {base, joints: {file joint: canonical joint or null}}."
+          default: auto
+          oneOf:
+            - {enum: [auto, none, cmu_cgspeed, cmu_daz, bandai_namco, reallusion_cc, lafan1, mixamo, motionbuilder, cmu_asf, smpl]}
+            - type: object
+              additionalProperties: false
+              properties:
+                base: {enum: [auto, none, cmu_cgspeed, cmu_daz, bandai_namco, reallusion_cc, lafan1, mixamo, motionbuilder, cmu_asf, smpl]}
+                joints: {type: object, additionalProperties: {type: [string, "null"]}}
         subjects: {type: [string, "null"], default: null, description: "CSV: subject,height_m,mass_kg,gender."}
         shards: {type: integer, minimum: 1, maximum: 10000}
   body:
@@ -89,7 +100,7 @@ properties:
       pool_mirrored_sides: {type: boolean, description: Model left and right together (side "pooled").}
       joints:
         type: object
-        description: Model joint -> kind (hinge | ball) and per-side skeleton joint names; replaces the default set.
+        description: Model joint -> kind (hinge | ball) and per-side canonical joint names (knee_left, ...); replaces the default set.
         additionalProperties:
           type: object
           additionalProperties: false
@@ -97,6 +108,7 @@ properties:
           properties:
             kind: {enum: [hinge, ball]}
             sides: {type: object, additionalProperties: {type: string}}
+            optional: {type: boolean, default: false, description: Skip the joint when no corpus has it.}
       grid:
         type: object
         additionalProperties: false

@@ -325,8 +325,11 @@ def write_bvh(
     up_axis: str = "y",
     channel_order: str = "ZYX",
     decimals: int = 10,
+    joint_channel_orders: dict[str, str] | None = None,
+    position_channels_everywhere: bool = False,
 ) -> None:
-    """Write a motion as BVH: root with 6 channels, every other joint 3 rotation channels.
+    """Write a motion as BVH: root with 6 channels, every other joint 3 rotation channels
+    (or 6, constant positions, with ``position_channels_everywhere``, as Bandai-Namco does).
 
     Parameters
     ----------
@@ -339,16 +342,18 @@ def write_bvh(
         Euler order of the rotation channels, e.g. "ZYX" (CMU) or "XYZ".
     decimals : int
         Digits after the decimal point; 10 keeps a round trip within 1e-9 m.
+    joint_channel_orders : joint name -> Euler order for joints that differ from ``channel_order``
+    position_channels_everywhere : bool
     """
-    if sorted(channel_order.upper()) != ["X", "Y", "Z"]:
-        raise ValueError(f"channel order {channel_order!r} is not a permutation of XYZ")
-    order = channel_order.upper()
+    orders = {name: (joint_channel_orders or {}).get(name, channel_order).upper() for name in motion.skeleton.names}
+    for joint_order in orders.values():
+        if sorted(joint_order) != ["X", "Y", "Z"]:
+            raise ValueError(f"channel order {joint_order!r} is not a permutation of XYZ")
     up = _up_rotation(up_axis, path)
     skeleton = motion.skeleton
     offsets = skeleton.offsets @ up / length_unit  # inverse change of basis: v_file = Cᵀ v
     end_offsets = skeleton.end_offsets @ up / length_unit
     fmt = f"{{:.{decimals}f}}"
-    rot_channels = " ".join(f"{a}rotation" for a in order)
 
     lines = ["HIERARCHY"]
     depth_of = {}
@@ -360,7 +365,8 @@ def write_bvh(
         lines.append(f"{pad}{kind} {skeleton.names[j]}")
         lines.append(f"{pad}{{")
         lines.append(f"{pad}\tOFFSET " + " ".join(fmt.format(v) for v in offsets[j]))
-        if j == 0:
+        rot_channels = " ".join(f"{a}rotation" for a in orders[skeleton.names[j]])
+        if j == 0 or position_channels_everywhere:
             lines.append(f"{pad}\tCHANNELS 6 Xposition Yposition Zposition {rot_channels}")
         else:
             lines.append(f"{pad}\tCHANNELS 3 {rot_channels}")
@@ -379,12 +385,17 @@ def write_bvh(
     n_frames, n_joints = motion.n_frames, skeleton.n_joints
     local = Rotation.from_quat(motion.rotations.reshape(-1, 4)).as_matrix().reshape(n_frames, n_joints, 3, 3)
     local_file = up.T @ local @ up
+    euler = np.empty((n_frames, n_joints, 3))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)  # gimbal lock: angles still give the same rotation
-        euler = Rotation.from_matrix(local_file.reshape(-1, 3, 3)).as_euler(order, degrees=True)
-    euler = euler.reshape(n_frames, n_joints, 3)
+        for j, name in enumerate(skeleton.names):
+            euler[:, j] = Rotation.from_matrix(local_file[:, j]).as_euler(orders[name], degrees=True)
     root_file = (motion.root_position - skeleton.offsets[0]) @ up / length_unit
-    columns = [root_file] + [euler[:, j] for j in order_in_file]
+    columns = [root_file]
+    for j in order_in_file:
+        if j and position_channels_everywhere:
+            columns.append(np.tile(offsets[j], (n_frames, 1)))
+        columns.append(euler[:, j])
     table = np.concatenate(columns, axis=1)
     lines.append("MOTION")
     lines.append(f"Frames: {n_frames}")

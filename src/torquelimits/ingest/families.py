@@ -66,7 +66,7 @@ PRESETS: dict[str, tuple[str, dict[str, str]]] = {
         "L", "R")),
     "lafan1": ("Ubisoft LAFAN1 (Hips, LeftToe, Spine2; bones along local axes)", _two_sided(
         {"Hips": "pelvis", "Spine": "spine_lower", "Spine1": "spine_middle", "Spine2": "spine_upper",
-         "Neck": "neck", "Head": "head", "{S}Toe": "toe", **_MOTIONBUILDER_LIMBS}, "Left", "Right")),
+         "Neck": "neck", "Head": "head", **_MOTIONBUILDER_LIMBS, "{S}Toe": "toe"}, "Left", "Right")),
     "mixamo": ("Adobe Mixamo (mixamorig: prefix)", _two_sided(
         {"Hips": "pelvis", "Spine": "spine_lower", "Spine1": "spine_middle", "Spine2": "spine_upper",
          "Neck": "neck", "Head": "head", **_MOTIONBUILDER_LIMBS}, "Left", "Right")),

@@ -3,18 +3,20 @@
 Turns the per-frame ``samples`` table (docs/conventions.md) into one scalar
 (angle, velocity, torque) triple per row and modelled joint:
 
-* **hinge** joints (knees, elbows by default): the twist angle of the joint's
-  local rotation about its flexion axis (swing-twist decomposition), the time
-  derivative of that angle, and the torque component about the axis.
+* **hinge** joints (knees, elbows by default): the anatomical angle between the
+  two bones that meet at the joint (0 = straight, positive = flexion; the bones'
+  directions come from the canonical rest pose, ``core.canonical``), its time
+  derivative, and the torque component about the flexion axis.
 * **ball** (3-DoF) joints: the magnitude of the rotation vector, of the
   relative angular velocity and of the torque, as in Xie et al. 2023, Sec. 4.
 
-Sign convention (written into the model package): for hinges the axis is
-oriented so that flexion is positive.  Zero is the skeleton's rest pose, which
-for BVH corpora such as CMU is the T pose with straight knees and elbows; the
-straight limb is therefore zero.  Torque is positive when it acts in the
-flexion direction, so a positive torque at a positive velocity is concentric
-flexion.
+Sign convention (written into the model package): zero is the straight limb
+whatever a corpus's rest pose, and the flexion axis (fixed in the distal
+segment, the mean of the bones' cross product over the corpus) is oriented so
+that flexion is positive; hyperextension is negative.  Torque is positive when
+it acts in the flexion direction, so a positive torque at a positive velocity is
+concentric flexion.  Because the angle depends only on the two bone directions,
+it does not depend on how a corpus's joint frames are twisted about the bones.
 """
 from __future__ import annotations
 
@@ -25,24 +27,27 @@ import numpy as np
 import pandas as pd
 from scipy.spatial.transform import Rotation
 
+from torquelimits.core.canonical import CANONICAL_JOINTS, CANONICAL_PARENTS, REST_DIRECTIONS
+
 HINGE = "hinge"
 BALL = "ball"
 JOINT_KINDS = (HINGE, BALL)
 POOLED_SIDE = "pooled"
 
-#: Default mapping: model joint -> kind and per-side skeleton joint (CMU names).
+#: Default mapping: model joint -> kind and per-side canonical joint (``core.canonical``);
+#: ``optional`` joints are skipped when no corpus has them (e.g. SFU has no neck_upper).
 DEFAULT_JOINTS: dict[str, dict[str, Any]] = {
-    "knee": {"kind": HINGE, "sides": {"left": "LeftLeg", "right": "RightLeg"}},
-    "elbow": {"kind": HINGE, "sides": {"left": "LeftForeArm", "right": "RightForeArm"}},
-    "hip": {"kind": BALL, "sides": {"left": "LeftUpLeg", "right": "RightUpLeg"}},
-    "shoulder": {"kind": BALL, "sides": {"left": "LeftArm", "right": "RightArm"}},
-    "ankle": {"kind": BALL, "sides": {"left": "LeftFoot", "right": "RightFoot"}},
-    "wrist": {"kind": BALL, "sides": {"left": "LeftHand", "right": "RightHand"}},
-    "spine_lower": {"kind": BALL, "sides": {"center": "LowerBack"}},
-    "spine_middle": {"kind": BALL, "sides": {"center": "Spine"}},
-    "spine_upper": {"kind": BALL, "sides": {"center": "Spine1"}},
-    "neck_lower": {"kind": BALL, "sides": {"center": "Neck"}},
-    "neck_upper": {"kind": BALL, "sides": {"center": "Neck1"}},
+    "knee": {"kind": HINGE, "sides": {"left": "knee_left", "right": "knee_right"}},
+    "elbow": {"kind": HINGE, "sides": {"left": "elbow_left", "right": "elbow_right"}},
+    "hip": {"kind": BALL, "sides": {"left": "hip_left", "right": "hip_right"}},
+    "shoulder": {"kind": BALL, "sides": {"left": "shoulder_left", "right": "shoulder_right"}},
+    "ankle": {"kind": BALL, "sides": {"left": "ankle_left", "right": "ankle_right"}},
+    "wrist": {"kind": BALL, "sides": {"left": "wrist_left", "right": "wrist_right"}},
+    "spine_lower": {"kind": BALL, "sides": {"center": "spine_lower"}},
+    "spine_middle": {"kind": BALL, "sides": {"center": "spine_middle"}, "optional": True},
+    "spine_upper": {"kind": BALL, "sides": {"center": "spine_upper"}, "optional": True},
+    "neck_lower": {"kind": BALL, "sides": {"center": "neck"}, "optional": True},
+    "neck_upper": {"kind": BALL, "sides": {"center": "neck_upper"}, "optional": True},
 }
 DEFAULT_QP_STATUS_USED = ("ok", "no_contact")
 
@@ -53,8 +58,9 @@ REQUIRED_COLUMNS = ("corpus", "clip", "subject", "frame", "joint", "qp_status",
                     *ROT_COLUMNS, *OMEGA_COLUMNS, *TAU_COLUMNS)
 
 SIGN_CONVENTION = (
-    "hinge: angle = twist of the joint's local rotation about the flexion axis "
-    "(rad), 0 = rest pose (straight limb), positive = flexion; velocity = d(angle)/dt "
+    "hinge: angle = anatomical angle between the two bones meeting at the joint, "
+    "measured about the flexion axis (rad), 0 = straight limb, positive = flexion, "
+    "negative = hyperextension; velocity = d(angle)/dt "
     "(rad/s), positive = flexing; torque = component about the same axis of the torque "
     "the parent exerts on the segment (N m), positive = flexion torque. upper limit = "
     "maximal flexion torque (>0 where the data show flexion effort), lower limit = "
@@ -80,11 +86,14 @@ class JointSpec:
         ``"hinge"`` or ``"ball"``.
     sides : dict of str to str
         Side name (``"left"``, ``"right"``, ``"center"``) -> skeleton joint name.
+    optional : bool
+        Skipped when no corpus has the joint.
     """
 
     name: str
     kind: str
     sides: dict[str, str]
+    optional: bool = False
 
 
 def parse_joint_config(joints: Mapping[str, Mapping[str, Any]] | None = None) -> list[JointSpec]:
@@ -122,7 +131,12 @@ def parse_joint_config(joints: Mapping[str, Mapping[str, Any]] | None = None) ->
                 raise JointCoordinateError(
                     f"skeleton joint {skel!r} is used by both {seen_skeleton[skel]!r} and {name!r}")
             seen_skeleton[skel] = name
-        specs.append(JointSpec(str(name), kind, {str(k): v for k, v in sides.items()}))
+            if kind == HINGE and bone_directions(skel) is None:
+                raise JointCoordinateError(
+                    f"joint config {name!r} side {side!r}: hinge joint {skel!r} is not a canonical "
+                    f"joint with a parent bone ({', '.join(c for c in CANONICAL_JOINTS if bone_directions(c))})")
+        specs.append(JointSpec(str(name), kind, {str(k): v for k, v in sides.items()},
+                               bool(entry.get("optional", False))))
     return specs
 
 
@@ -242,9 +256,75 @@ def orient_flexion_axis(rotvec: np.ndarray, axis: np.ndarray) -> np.ndarray:
     return _unit(axis) if high >= -low else -_unit(axis)
 
 
+def bone_directions(joint: str) -> tuple[np.ndarray, np.ndarray] | None:
+    """Rest directions of the parent's bone (in the parent frame) and of the joint's own bone
+    (in its frame) of a canonical joint, (3,) each; None for the pelvis or a non-canonical name."""
+    parent = CANONICAL_PARENTS.get(joint)
+    if parent is None or parent not in REST_DIRECTIONS or joint not in REST_DIRECTIONS:
+        return None
+    return REST_DIRECTIONS[parent], REST_DIRECTIONS[joint]
+
+
+def _bone_geometry(rotvec: np.ndarray, joint: str) -> tuple[np.ndarray, np.ndarray]:
+    """Parent bone direction v (N, 3) and own bone direction t (3,), both in the joint frame."""
+    parent_bone, own_bone = bone_directions(joint)
+    v = Rotation.from_rotvec(_as_n3(rotvec, "rotvec")).inv().apply(parent_bone)
+    return v, own_bone
+
+
+def flexion_axis(rotvec: np.ndarray, joint: str) -> np.ndarray:
+    """Flexion axis of a canonical hinge in its own (distal) frame, (3,) unit.
+
+    The sum over frames of the cross product of the parent's and the joint's bone
+    directions: each frame votes with the sine of its flexion, so the axis points the way the
+    joint bends most, which makes flexion positive.
+    """
+    v, t = _bone_geometry(rotvec, joint)
+    total = np.cross(v, t).sum(axis=0)
+    if not np.isfinite(total).all() or np.linalg.norm(total) < 1e-9:
+        raise JointCoordinateError(f"flexion_axis: joint {joint!r} never bends")
+    return total / np.linalg.norm(total)
+
+
+def anatomical_hinge_coordinates(rotvec: np.ndarray, omega: np.ndarray, tau: np.ndarray, joint: str,
+                                 axis: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Anatomical angle between the bones of a canonical hinge, its rate, and the torque.
+
+    With v the parent's bone and t the joint's bone (both in the joint frame) and a the
+    flexion axis: angle = atan2((v × t)·a, v·t), 0 for a straight limb; the rate follows from
+    dv/dt = -ω × v exactly (NaN where the bones are antiparallel and the angle undefined);
+    torque = τ·a.
+
+    Parameters
+    ----------
+    rotvec, omega, tau : (N, 3) ndarray
+        Rotation vector (rad), relative angular velocity (rad/s) and joint torque (N m), the
+        latter two in the joint (segment) frame.
+    joint : canonical joint name (e.g. ``"knee_left"``)
+    axis : (3,) unit flexion axis in the joint frame (:func:`flexion_axis`)
+
+    Returns
+    -------
+    angle : (N,) rad; velocity : (N,) rad/s; torque : (N,) N m
+    """
+    v, t = _bone_geometry(rotvec, joint)
+    omega = _as_n3(omega, "omega")
+    a = _unit(axis)
+    s = np.cross(v, t) @ a
+    c = v @ t
+    v_rate = -np.cross(omega, v)
+    s_rate = np.cross(v_rate, t) @ a
+    c_rate = v_rate @ t
+    denom = s * s + c * c
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rate = (c * s_rate - s * c_rate) / denom
+    rate[denom < 1e-12] = np.nan
+    return np.arctan2(s, c), rate, _as_n3(tau, "tau") @ a
+
+
 def hinge_coordinates(rotvec: np.ndarray, omega: np.ndarray, tau: np.ndarray,
                       axis: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Flexion angle, velocity and torque about a hinge axis.
+    """Twist angle, velocity and torque about a fixed axis (swing-twist; the rest pose is zero).
 
     Parameters
     ----------
@@ -375,11 +455,11 @@ def joint_coordinate_table(samples: pd.DataFrame,
                 tau = rows[list(TAU_COLUMNS)].to_numpy(float)
                 if spec.kind == HINGE:
                     try:
-                        axis = orient_flexion_axis(rot, principal_rotation_axis(rot))
+                        axis = flexion_axis(rot, skeleton_joint)
                     except JointCoordinateError as err:
                         raise JointCoordinateError(
                             f"corpus {corpus!r} joint {skeleton_joint!r}: {err}") from None
-                    angle, velocity, torque = hinge_coordinates(rot, omega, tau, axis)
+                    angle, velocity, torque = anatomical_hinge_coordinates(rot, omega, tau, skeleton_joint, axis)
                     axis_rows.append({"corpus": corpus, "model_joint": spec.name, "side": side,
                                       "skeleton_joint": skeleton_joint, "axis_x": axis[0],
                                       "axis_y": axis[1], "axis_z": axis[2],
@@ -398,6 +478,8 @@ def joint_coordinate_table(samples: pd.DataFrame,
                     "kind": spec.kind,
                     "skeleton_joint": skeleton_joint,
                     "angle": angle[good], "velocity": velocity[good], "torque": torque[good]}))
+            if not found and spec.optional:
+                continue
             if not found:
                 raise JointCoordinateError(
                     f"joint {spec.name!r} side {side!r}: skeleton joint {skeleton_joint!r} has no "

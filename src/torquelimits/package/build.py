@@ -169,6 +169,8 @@ def fit_limit_models(coords: pd.DataFrame, limits: Mapping[str, Any], package_ve
         explicit = grid_cfg["explicit_ranges"].get(spec.name, {})
         for side in sides:
             rows = coords[(coords["model_joint"] == spec.name) & (coords["side"] == side)]
+            if rows.empty and spec.optional:
+                continue  # no corpus has this optional canonical joint
             if rows.empty:
                 raise PackageError(f"joint {spec.name!r} side {side!r}: no samples")
             grid = lg.build_limit_grid(

@@ -1,0 +1,182 @@
+"""Synthetic clips of every skeleton family, written with the project's BVH writer.
+
+One canonical motion (a T-pose-rest body stepping with bending knees and elbows) is re-expressed
+on each family's hierarchy: its joint names, helper joints (a root above the pelvis, hip
+joints, constant-rotation pelvis bones), merged joints (fingers, twist bones, eyes, toes'
+children), its own rest pose (each bone along an arbitrary direction of its own frame, as in
+LAFAN1 or Reallusion rigs), unit, up axis and channel orders.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from torquelimits.core.canonical import CANONICAL_JOINTS, CANONICAL_PARENTS, CHAIN_NEXT, REST_DIRECTIONS
+from torquelimits.core.motion import Motion, Skeleton, forward_kinematics
+from torquelimits.ingest.families import PRESETS
+from torquelimits.ingest.retarget import smallest_rotation
+
+#: Canonical offsets (m) of a 1.75 m T-pose body, in the parent's canonical frame.
+_OFFSETS = {"hip": (0.09, 0.0, -0.08), "knee": (0, 0, -0.43), "ankle": (0, 0, -0.42), "toe": (0, -0.13, 0),
+            "spine_lower": (0, 0, 0.10), "spine_middle": (0, 0, 0.12), "spine_upper": (0, 0, 0.12),
+            "neck": (0, 0, 0.14), "neck_upper": (0, 0, 0.05), "head": (0, 0, 0.06), "clavicle": (0.03, 0, 0.10),
+            "shoulder": (0.15, 0, 0), "elbow": (0.29, 0, 0), "wrist": (0.26, 0, 0)}
+_TIPS = {"toe": (0, -0.06, 0), "ankle": (0, -0.19, 0), "head": (0, 0, 0.20), "wrist": (0.18, 0, 0)}
+
+
+def canonical_test_motion(n_frames: int = 90, frame_rate: float = 30.0, names=CANONICAL_JOINTS) -> Motion:
+    """A clip on the canonical skeleton ``names``: swaying trunk, bending knees, elbows, hips."""
+    names = tuple(n for n in CANONICAL_JOINTS if n in names)
+    parents, offsets, tips = [], [], []  # every bone along its canonical rest direction
+    for name in names:
+        parent = CANONICAL_PARENTS[name]
+        while parent is not None and parent not in names:
+            parent = CANONICAL_PARENTS[parent]
+        parents.append(-1 if parent is None else names.index(parent))
+        base, _, side = name.rpartition("_") if name.endswith(("_left", "_right")) else (name, "", "")
+        o = np.array(_OFFSETS.get(base, (0, 0, 0)), float)
+        t = np.array(_TIPS.get(base, (0, 0, 0)), float)
+        if side == "right":
+            o[0], t[0] = -o[0], -t[0]
+        offsets.append(o)
+        tips.append(t)
+    skeleton = Skeleton(names, np.array(parents), np.array(offsets),
+                        np.array([t if k not in parents else np.zeros(3) for k, t in enumerate(tips)]))
+    time = np.arange(n_frames) / frame_rate
+    phase = 2 * np.pi * 1.2 * time
+    rotvec = np.zeros((n_frames, len(names), 3))
+    for k, name in enumerate(names):
+        sign = 1.0 if name.endswith("_left") else -1.0
+        shift = 0.0 if sign > 0 else np.pi
+        if name.startswith("knee"):
+            rotvec[:, k, 0] = -(0.6 + 0.5 * np.sin(phase + shift))  # flexion: shank swings back
+        elif name.startswith("hip"):
+            rotvec[:, k] = np.column_stack([0.4 * np.sin(phase + shift), 0.05 * np.cos(phase), 0.1 * sign + 0 * time])
+        elif name.startswith("elbow"):
+            rotvec[:, k, 2] = sign * (0.8 + 0.4 * np.sin(phase))
+        elif name.startswith("shoulder"):
+            rotvec[:, k] = np.column_stack([0.2 * np.sin(phase), 0.1 + 0 * time, -sign * (1.1 + 0.1 * np.cos(phase))])
+        elif name.startswith("ankle"):
+            rotvec[:, k, 0] = 0.15 * np.sin(phase + shift)
+        elif name.startswith(("spine", "neck")):
+            rotvec[:, k] = np.column_stack([0.05 * np.sin(phase), 0.03 * np.cos(phase), 0.04 * np.sin(2 * phase)])
+    rotvec[:, 0, 2] = 0.3 * time  # the pelvis turns
+    rotations = Rotation.from_rotvec(rotvec.reshape(-1, 3)).as_quat().reshape(n_frames, len(names), 4)
+    root = np.column_stack([1.1 * time, 0.02 * np.sin(phase), 0.98 + 0.02 * np.cos(2 * phase)])
+    return Motion(skeleton, root, rotations, frame_rate, clip_id="synthetic", subject="s1")
+
+
+#: Per family: (unit m per file unit, up axis, channel order, helper root, extra joints under
+#: canonical joints as (canonical carrier, file name per side or None, offset fraction)).
+FAMILY_STYLE = {
+    "cmu_cgspeed": dict(unit=0.056444, up="y", order="ZYX", root=None,
+                        between={"hip": "{L}HipJoint"}, extras=[("wrist", "{S}FingerBase"), ("wrist", "{L}Thumb")]),
+    "cmu_daz": dict(unit=0.01, up="y", order="ZYX", root=None, between={"hip": "{l}Buttock"},
+                    extras=[("wrist", "{l}Thumb1"), ("wrist", "{l}Index1"), ("head", "leftEye"), ("head", "rightEye")],
+                    mixed={"{l}Shldr": "ZXY", "{l}ForeArm": "ZXY", "{l}Hand": "ZXY"}),
+    "motionbuilder": dict(unit=0.0254, up="y", order="XYZ", root=None,
+                          extras=[("wrist", "{S}HandThumb"), ("wrist", "{l_}Wrist_End")]),
+    "lafan1": dict(unit=0.01, up="y", order="ZYX", root=None, extras=[]),
+    "bandai_namco": dict(unit=0.01, up="y", order="ZXY", root="joint_Root", extras=[], positions=True),
+    "mixamo": dict(unit=0.01, up="y", order="ZXY", root=None, prefix="mixamorig:",
+                   extras=[("wrist", "{S}HandIndex1"), ("head", "HeadTop_End")]),
+    "reallusion_cc": dict(unit=0.01, up="z", order="ZYX", root="RL_BoneRoot", between={"hip": "CC_Base_Pelvis"},
+                          extras=[("hip", "CC_Base_{L}_ThighTwist01"), ("elbow", "CC_Base_{L}_ForearmTwist01"),
+                                  ("wrist", "CC_Base_{L}_Index1"), ("head", "CC_Base_FacialBone")]),
+}
+
+
+def _file_name(template: str, side: str) -> str:
+    long, short = ("Left", "L") if side == "left" else ("Right", "R")
+    return template.format(S=long, L=short, l=short.lower(), l_=short + "_")
+
+
+def family_motion(motion: Motion, family: str, seed: int = 0, twist: float = 0.0) -> Motion:
+    """``motion`` (canonical) on a ``family`` skeleton with a random rest pose of its own.
+
+    Each file segment frame is O_j = G_j Q_jᵀ with Q_j = S_j Q_pelvis, S_j the smallest
+    rotation from the pelvis-seen rest direction to a random direction: the file's bones point
+    along random directions of their own frames (plus ``twist`` rad about the bone when given,
+    a rest difference that geometry cannot see).
+    """
+    style = FAMILY_STYLE[family]
+    preset = {canonical: name for name, canonical in PRESETS[family][1].items()}
+    rng = np.random.default_rng(seed)
+    sk = motion.skeleton
+    _, g = forward_kinematics(sk, motion.root_position, motion.rotations)
+    q = {0: Rotation.random(random_state=rng).as_matrix()}
+    for k, name in enumerate(sk.names[1:], start=1):
+        w = rng.normal(size=3)
+        q[k] = smallest_rotation(q[0] @ REST_DIRECTIONS[name], w) @ q[0]
+        if twist:
+            q[k] = Rotation.from_rotvec(twist * w / np.linalg.norm(w)).as_matrix() @ q[k]
+    # File joints: (name, parent file index, offset in parent file frame, world orientation (T,3,3)).
+    rows: list[list] = []
+    index: dict[int, int] = {}
+    prefix = style.get("prefix", "")
+    if style["root"]:
+        rows.append([style["root"], -1, np.zeros(3), np.broadcast_to(np.eye(3), g[:, 0].shape), np.zeros(3)])
+    for k, name in enumerate(sk.names):
+        base = name.rsplit("_", 1)[0] if name.endswith(("_left", "_right")) else name
+        side = name.rsplit("_", 1)[1] if base != name else ""
+        frame = g[:, k] @ q[k].T
+        parent = index.get(int(sk.parents[k]), len(rows) - 1 if k == 0 and rows else -1)
+        offset = sk.offsets[k] if k else np.zeros(3)
+        if k:
+            offset = q[int(sk.parents[k])] @ offset  # into the parent's file frame
+        between = style.get("between", {}).get(base)
+        if between:  # a helper joint halfway, with a constant rotation of its own
+            helper = Rotation.from_rotvec([0.2, -0.1, 0.3]).as_matrix()
+            helper_name = prefix + _file_name(between, side)
+            shared = [h for h, r in enumerate(rows) if r[0] == helper_name]  # one helper for both sides (CC)
+            if shared:
+                parent, offset = shared[0], helper.T @ (offset - rows[shared[0]][2])
+            else:
+                rows.append([helper_name, parent, offset / 2, rows[parent][3] @ helper, np.zeros(3)])
+                parent, offset = len(rows) - 1, helper.T @ (offset / 2)
+        tip = q[k] @ sk.end_offsets[k]
+        rows.append([prefix + preset[name], parent, offset, frame, tip])
+        index[k] = len(rows) - 1
+        for carrier, template in style["extras"]:
+            if base == carrier and (side or "{" not in template):
+                if not side and any(r[0] == prefix + template for r in rows):
+                    continue
+                bone = q[k] @ (sk.end_offsets[k] if np.linalg.norm(sk.end_offsets[k]) else
+                               0.5 * sk.offsets[sk.names.index(CHAIN_NEXT[name][0])])
+                rows.append([prefix + _file_name(template, side), index[k], 0.3 * bone,
+                             frame, 0.7 * bone])
+    n = len(rows)
+    parents = np.array([r[1] for r in rows])
+    has_child = np.isin(np.arange(n), parents)
+    skeleton = Skeleton(tuple(r[0] for r in rows), parents, np.array([r[2] for r in rows]),
+                        np.array([np.zeros(3) if has_child[j] else r[4] for j, r in enumerate(rows)]))
+    local = np.empty((motion.n_frames, n, 3, 3))
+    for j, r in enumerate(rows):
+        local[:, j] = r[3] if r[1] < 0 else np.swapaxes(rows[r[1]][3], 1, 2) @ r[3]
+    root = motion.root_position.copy()
+    if style["root"]:
+        # The helper root sits where the pelvis is: the pelvis's offset below it is zero.
+        pass
+    rotations = Rotation.from_matrix(local.reshape(-1, 3, 3)).as_quat().reshape(motion.n_frames, n, 4)
+    return Motion(skeleton, root, rotations, motion.frame_rate, motion.clip_id, motion.subject)
+
+
+def write_family_clip(family: str, path, motion: Motion | None = None, seed: int = 0, twist: float = 0.0) -> Motion:
+    """Write the canonical test motion as a ``family`` BVH file; returns the canonical motion."""
+    from torquelimits.ingest.bvh import write_bvh
+
+    motion = motion or canonical_test_motion(names=set(PRESETS[family][1].values()))
+    style = FAMILY_STYLE[family]
+    file_motion = family_motion(motion, family, seed, twist)
+    mixed = {_file_name(t, s): o for t, o in style.get("mixed", {}).items() for s in ("left", "right")}
+    write_bvh(file_motion, path, length_unit=style["unit"], up_axis=style["up"], channel_order=style["order"],
+              joint_channel_orders=mixed, position_channels_everywhere=style.get("positions", False))
+    return motion
+
+
+def family_corpus(family: str) -> dict:
+    """Corpus config entry for a folder of ``family`` clips."""
+    style = FAMILY_STYLE[family]
+    return dict(name=family, format="bvh", length_unit=style["unit"], up_axis=style["up"],
+                drop_first_frame=False, frame_rate=None, shards=1)

@@ -1,0 +1,124 @@
+"""Skeleton families: detection, the canonical skeleton, rest-pose independence, ASF/AMC."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from families import FAMILY_STYLE, canonical_test_motion, family_corpus, write_family_clip
+from torquelimits.core.motion import MotionError, standing_height
+from torquelimits.ingest.corpus import read_clip
+from torquelimits.ingest.families import PRESETS, resolve_joint_map
+from torquelimits.limits import coordinates as jc
+
+
+@pytest.mark.parametrize("family", sorted(FAMILY_STYLE))
+def test_every_family_is_detected_and_lands_on_the_canonical_motion(tmp_path, family):
+    reference = write_family_clip(family, tmp_path / f"s1_{family}.bvh")
+    motion = read_clip(tmp_path / f"s1_{family}.bvh", family_corpus(family))
+    assert motion.meta["family"] == family
+    assert motion.skeleton.names == reference.skeleton.names
+    np.testing.assert_allclose(motion.skeleton.offsets, reference.skeleton.offsets, atol=1e-7)
+    np.testing.assert_allclose(motion.root_position, reference.root_position, atol=1e-7)
+    angle = (Rotation.from_quat(motion.rotations.reshape(-1, 4)).inv()
+             * Rotation.from_quat(reference.rotations.reshape(-1, 4))).magnitude()
+    assert angle.max() < 1e-6
+    assert abs(standing_height(motion) - standing_height(reference)) < 1e-6
+    assert 1.3 < standing_height(motion) < 1.9  # knees bent throughout
+
+
+def rnea_torques(motion):
+    """Joint torques (T, J, 3) N m of a fixed simple body (2 kg per segment, its centre of mass
+    5 cm along the bone) on a clip's canonical skeleton, by inverse dynamics at 6 Hz."""
+    from torquelimits.core.canonical import REST_DIRECTIONS
+    from torquelimits.dynamics.kinematics import joint_kinematics
+    from torquelimits.dynamics.rnea import rnea
+
+    sk = motion.skeleton
+    kin = joint_kinematics(motion.root_position, motion.rotations, motion.frame_rate, 6.0)
+    bones = np.array([REST_DIRECTIONS.get(n, np.zeros(3)) for n in sk.names])
+    com = 0.05 * bones
+    # Symmetric about the bone, so a frame twisted about the bone describes the same body.
+    inertia = 0.01 * np.eye(3) + 0.02 * np.einsum("ja,jb->jab", bones, bones)
+    return rnea(sk.parents, sk.offsets, np.full(sk.n_joints, 2.0), com, inertia, kin).joint_torques
+
+
+def _hinge(motion, joint):
+    j = motion.skeleton.index(joint)
+    rot = Rotation.from_quat(motion.rotations[:, j]).as_rotvec()
+    return rot, j
+
+
+def test_two_families_with_different_rest_poses_and_units_agree(tmp_path):
+    """cgspeed (T-pose rest, 0.056 m units, ZYX) against LAFAN1-style (bones along random
+    local axes, cm, ZYX) and Bandai (cm, ZXY, six channels everywhere): the same canonical
+    joint angles to 1e-6 rad and the same inverse-dynamics torques to 1e-6 relative."""
+    clips = {}
+    common = set.intersection(*(set(PRESETS[f][1].values()) for f in ("cmu_cgspeed", "lafan1", "bandai_namco")))
+    motion = canonical_test_motion(names=common)
+    for family, seed in (("cmu_cgspeed", 1), ("lafan1", 2), ("bandai_namco", 3)):
+        write_family_clip(family, tmp_path / f"s1_{family}.bvh", motion, seed=seed)
+        clips[family] = read_clip(tmp_path / f"s1_{family}.bvh", family_corpus(family))
+    a = clips["cmu_cgspeed"]
+    for family in ("lafan1", "bandai_namco"):
+        b = clips[family]
+        for joint in ("knee_left", "knee_right", "elbow_left", "elbow_right"):
+            ra, _ = _hinge(a, joint)
+            rb, _ = _hinge(b, joint)
+            omega = np.zeros_like(ra)
+            angle_a = jc.anatomical_hinge_coordinates(ra, omega, omega, joint, jc.flexion_axis(ra, joint))[0]
+            angle_b = jc.anatomical_hinge_coordinates(rb, omega, omega, joint, jc.flexion_axis(rb, joint))[0]
+            np.testing.assert_allclose(angle_b, angle_a, atol=1e-6)
+            assert np.ptp(angle_a) > 0.3  # the joint really bends
+        tau_a, tau_b = rnea_torques(a), rnea_torques(b)
+        scale = np.abs(tau_a).max()
+        assert np.abs(tau_b - tau_a).max() < 1e-6 * scale
+
+
+def test_a_twisted_rest_pose_keeps_hinge_angles_and_torque_magnitudes(tmp_path):
+    """Rest frames twisted about their bones (what no geometry can see): hinge angles and
+    torque magnitudes still agree; the ball joints' angle need not (docs/decisions.md)."""
+    motion = canonical_test_motion(names=set(PRESETS["lafan1"][1].values()))
+    write_family_clip("cmu_cgspeed", tmp_path / "s1_a.bvh", motion, seed=1)
+    write_family_clip("lafan1", tmp_path / "s1_b.bvh", motion, seed=2, twist=0.7)
+    a = read_clip(tmp_path / "s1_a.bvh", family_corpus("cmu_cgspeed"))
+    b = read_clip(tmp_path / "s1_b.bvh", family_corpus("lafan1"))
+    for joint in ("knee_left", "elbow_right"):
+        ra, _ = _hinge(a, joint)
+        rb, _ = _hinge(b, joint)
+        zero = np.zeros_like(ra)
+        np.testing.assert_allclose(
+            jc.anatomical_hinge_coordinates(rb, zero, zero, joint, jc.flexion_axis(rb, joint))[0],
+            jc.anatomical_hinge_coordinates(ra, zero, zero, joint, jc.flexion_axis(ra, joint))[0], atol=1e-6)
+    na, nb = (np.linalg.norm(rnea_torques(m), axis=-1) for m in (a, b))
+    assert np.abs(nb - na).max() < 1e-6 * na.max()
+
+
+def test_user_joint_map_overrides_a_preset_and_unknown_families_say_so():
+    names = ["Hips", "LeftUpLeg", "LeftLeg", "LeftFoot", "RightUpLeg", "RightLeg", "RightFoot", "Spine",
+             "Chest", "Head", "LeftArm", "LeftForeArm", "LeftHand", "RightArm", "RightForeArm", "RightHand"]
+    mapping, family = resolve_joint_map(names, {"base": "motionbuilder", "joints": {"Chest": "spine_upper"}})
+    assert family == "motionbuilder" and mapping["Chest"] == "spine_upper" and mapping["LeftLeg"] == "knee_left"
+    with pytest.raises(MotionError, match="not a canonical joint"):
+        resolve_joint_map(names, {"base": "motionbuilder", "joints": {"Chest": "thorax"}})
+    with pytest.raises(MotionError, match="skeleton family not recognised"):
+        resolve_joint_map(["root", "a", "b"])
+    with pytest.raises(MotionError, match=r"family motionbuilder .*\['head'\]"):
+        resolve_joint_map([n for n in names if n != "Head"])
+
+
+def test_cmu_asf_amc_reads_like_the_cmu_bvh_conversion(shared_dir):
+    asf = shared_dir / "mocap" / "cmu-asf" / "13_39.amc"
+    if not asf.is_file():
+        pytest.skip(f"CMU ASF/AMC test clip not found at {asf}")
+    motion = read_clip(asf, dict(format="asf", up_axis="y"))
+    assert motion.meta["family"] == "cmu_asf" and motion.frame_rate == 120.0 and motion.n_frames == 351
+    # CMU subject 13: legs about 0.43 + 0.46 m (thigh + shank), a standing height of 1.7 m.
+    leg = np.linalg.norm(motion.skeleton.offsets[motion.skeleton.index("knee_left")]) + np.linalg.norm(
+        motion.skeleton.offsets[motion.skeleton.index("ankle_left")])
+    assert 0.8 < leg < 0.95
+    assert 1.6 < standing_height(motion) < 1.85
+    # A jump: the pelvis rises well above its standing height at take-off.
+    z = motion.root_position[:, 2]
+    assert z.max() - np.median(z) > 0.15
