@@ -5,7 +5,7 @@ import pytest
 import trimesh
 
 from torquelimits.body.segments import (
-    CMU_ANNY_SEGMENT_MAP, BodyMesh, BodyModelError, build_body_model, read_body_table,
+    BodyMesh, BodyModelError, build_body_model, canonical_segment_map, read_body_table,
     segment_faces, write_body_table)
 from torquelimits.core.motion import Skeleton
 from synthetic import grid_box
@@ -121,7 +121,7 @@ def anny_adult(tmp_path_factory, cmu_skeleton):
     cache = tmp_path_factory.mktemp("anny_bodies")
     phenotype = fit_anny_phenotype(height=1.75, gender=0.0)
     mesh = anny_body_mesh(phenotype, cache)
-    return mesh, cmu_skeleton, build_body_model(mesh, cmu_skeleton, CMU_ANNY_SEGMENT_MAP, density=RHO,
+    return mesh, cmu_skeleton, build_body_model(mesh, cmu_skeleton, canonical_segment_map(cmu_skeleton.names), density=RHO,
                                                 subject="02")
 
 
@@ -140,29 +140,29 @@ def test_anny_adult_plausible(anny_adult):
     # tolerances: segment boundaries follow the skinning weights (anny puts the buttock and
     # the groin in the pelvis, so the thigh is light), not de Leva's bony landmarks: ±3, ±1,
     # ±0.5 and ±1.5 points.
-    assert abs(frac["LeftUpLeg"] - 0.1416) < 0.03
-    assert abs(frac["LeftLeg"] - 0.0433) < 0.01
-    assert abs(frac["LeftFoot"] + frac["LeftToeBase"] - 0.0137) < 0.005
-    assert abs(frac["LeftArm"] - 0.0271) < 0.015
+    assert abs(frac["hip_left"] - 0.1416) < 0.03
+    assert abs(frac["knee_left"] - 0.0433) < 0.01
+    assert abs(frac["ankle_left"] + frac["toe_left"] - 0.0137) < 0.005
+    assert abs(frac["shoulder_left"] - 0.0271) < 0.015
     for j in range(len(model.names)):
         if model.mass[j] > 0:
             i1, i2, i3 = np.linalg.eigvalsh(model.inertia[j])
             assert i1 > 0 and i1 + i2 >= i3 * (1 - 1e-9), model.names[j]
-    assert set(model.contact_points) >= {"LeftFoot", "RightFoot", "LeftToeBase", "RightToeBase",
-                                        "LeftHand", "RightHand"}
+    assert set(model.contact_points) >= {"ankle_left", "ankle_right", "toe_left", "toe_right",
+                                        "wrist_left", "wrist_right"}
     assert report["length_ratio"].notna().sum() > 15
 
 
 def test_contact_points_mirror_and_sit_on_the_sole(anny_adult):
     mesh, skeleton, (model, _) = anny_adult
     mirror = np.array([-1.0, 1.0, 1.0])  # the CMU rest skeleton's sagittal plane is x = 0
-    for left, right in (("LeftFoot", "RightFoot"), ("LeftToeBase", "RightToeBase"), ("LeftHand", "RightHand")):
+    for left, right in (("ankle_left", "ankle_right"), ("toe_left", "toe_right"), ("wrist_left", "wrist_right")):
         np.testing.assert_allclose(model.contact_points[left], model.contact_points[right] * mirror, atol=0.01)
-    heel, medial, lateral = model.contact_points["LeftFoot"]
-    toe = model.contact_points["LeftToeBase"][0] + skeleton.offsets[skeleton.index("LeftToeBase")]
+    heel, medial, lateral = model.contact_points["ankle_left"]
+    toe = model.contact_points["toe_left"][0] + skeleton.offsets[skeleton.index("toe_left")]
     # The rest skeleton faces -Y: heel behind the ankle, balls ahead of it by most of the foot
     # bone, toe tip ahead of the balls, medial ball toward the midline (-x for the left foot).
-    bone = -skeleton.offsets[skeleton.index("LeftToeBase"), 1]
+    bone = -skeleton.offsets[skeleton.index("toe_left"), 1]
     assert heel[1] > 0.02 and medial[1] < -0.6 * bone and lateral[1] < -0.6 * bone
     assert toe[1] < min(medial[1], lateral[1]) and medial[0] < lateral[0]
     # All sole points within 1 cm of the foot's lowest point at rest (the sole is level).
@@ -187,6 +187,8 @@ def test_leg_length_fit_matches_drillis_contini(cmu_skeleton):
 
 def test_skeleton_bone_unknown_to_map(anny_adult):
     mesh, skeleton, _ = anny_adult
-    bad_map = {k: v for k, v in CMU_ANNY_SEGMENT_MAP.items() if k != "LeftHandIndex1"}
-    with pytest.raises(BodyModelError, match="'LeftHandIndex1' is not in the segment map"):
+    bad_map = {k: v for k, v in canonical_segment_map(skeleton.names).items() if k != "wrist_left"}
+    with pytest.raises(BodyModelError, match="'wrist_left' is not in the segment map"):
         build_body_model(mesh, skeleton, bad_map)
+    with pytest.raises(BodyModelError, match="not canonical joints"):
+        canonical_segment_map(("pelvis", "LeftHandIndex1"))

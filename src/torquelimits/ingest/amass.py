@@ -20,7 +20,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from torquelimits.core.motion import Motion, MotionError, Skeleton
-from torquelimits.ingest.smpl_model import SMPLModelError, load_smpl_model
+from torquelimits.ingest.smpl_model import SMPL_JOINTS, SMPLModelError, load_smpl_model
 
 #: Pose columns of the full ``poses`` array per model family: (family, joints).
 #: Stage-ii keys, in the order they stack into the full pose vector.
@@ -129,7 +129,10 @@ def read_amass(
     local[:, 1:] = c @ local[:, 1:] @ c.T
     local[:, 0] = local[:, 0] @ c.T
     rotations = Rotation.from_matrix(local.reshape(-1, 3, 3)).as_quat().reshape(len(poses), n_joints, 4)
-    names = tuple(model.get("joint_names", [f"joint{j:02d}" for j in range(n_joints)]))
+    # SMPL model files carry no joint names: SMPL's own names for its 24 body joints (the SMPL
+    # family preset maps them onto the canonical joints), numbered names for hand/face joints.
+    names = tuple(model.get("joint_names", [SMPL_JOINTS[j] if j < len(SMPL_JOINTS) else f"joint{j:02d}"
+                                            for j in range(n_joints)]))
     skeleton = Skeleton(names, parents, offsets @ c.T, _leaf_tips(model, joints, parents) @ c.T)
     return Motion(
         skeleton=skeleton,
