@@ -9,6 +9,8 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 SHARED = REPO.parent / "shared"
+#: Corpus entry of the shared CMU BVH clips (cgspeed conversions: 1/0.45 in units, Y up).
+CMU_CORPUS = {"name": "cmu", "format": "bvh", "length_unit": 0.0254 / 0.45, "up_axis": "y"}
 sys.path.insert(0, str(REPO / "src"))
 
 
@@ -37,8 +39,7 @@ def cmu_walk_body(cmu_walk):
     """
     from torquelimits.body.subjects import SubjectInfo, build_subject_model
 
-    corpus = {"name": "cmu", "format": "bvh", "length_unit": 0.0254 / 0.45, "up_axis": "y"}
-    model, _ = build_subject_model("02", str(cmu_walk), corpus, {"density": 985.0},
+    model, _ = build_subject_model("02", str(cmu_walk), CMU_CORPUS, {"density": 985.0},
                                    info=SubjectInfo(height=1.75, gender=0.0))
     return model
 
@@ -46,8 +47,8 @@ def cmu_walk_body(cmu_walk):
 @pytest.fixture(scope="session")
 def cmu_walk_dynamics(cmu_walk, cmu_walk_body):
     """(motion, body, ClipDynamics) of the CMU walk 02_01 with the default settings."""
-    from torquelimits.ingest.bvh import read_bvh
     from torquelimits.dynamics.shard import DynamicsSettings, clip_dynamics
+    from torquelimits.ingest.corpus import read_clip
 
-    motion = read_bvh(cmu_walk, length_unit=0.0254 / 0.45)
+    motion = read_clip(cmu_walk, CMU_CORPUS, clip_id="02_01", subject="02")
     return motion, cmu_walk_body, clip_dynamics(motion, cmu_walk_body, DynamicsSettings())

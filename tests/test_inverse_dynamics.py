@@ -27,7 +27,7 @@ G = 9.81
 
 def standing_body() -> tuple[Skeleton, BodyModel]:
     """Pelvis, trunk and two legs; rods with their mass at mid-bone; feet flat at z = 0."""
-    names = ("Hips", "Spine", "LeftUpLeg", "LeftLeg", "LeftFoot", "RightUpLeg", "RightLeg", "RightFoot")
+    names = ("pelvis", "spine_lower", "hip_left", "knee_left", "ankle_left", "hip_right", "knee_right", "ankle_right")
     parents = np.array([-1, 0, 0, 2, 3, 0, 5, 6])
     offsets = np.array([[0, 0, 0], [0, 0, 0.1], [0.1, 0, -0.05], [0, 0, -0.42], [0, 0, -0.42],
                         [-0.1, 0, -0.05], [0, 0, -0.42], [0, 0, -0.42]], float)
@@ -40,7 +40,7 @@ def standing_body() -> tuple[Skeleton, BodyModel]:
                     [0, 0, -0.2], [0, 0, -0.2], [0, -0.05, -0.05]], float)
     inertia = np.stack([np.diag([0.1, 0.1, 0.05]) * m / 10 for m in mass])
     sole = np.array([[0.0, 0.05, -0.08], [0.0, -0.15, -0.08], [0.03, -0.1, -0.08], [-0.03, -0.1, -0.08]])
-    body = BodyModel(names, parents, mass, com, inertia, {"LeftFoot": sole, "RightFoot": sole},
+    body = BodyModel(names, parents, mass, com, inertia, {"ankle_left": sole, "ankle_right": sole},
                      total_mass=float(mass.sum()), height=1.6, subject="s")
     return skeleton, body
 
@@ -103,11 +103,29 @@ def _is_descendant(parents: np.ndarray, k: int, j: int) -> bool:
 
 def test_skeleton_without_feet_is_a_clear_error():
     skeleton, body = standing_body()
-    names = tuple(n.replace("Foot", "Paw") for n in skeleton.names)
+    names = tuple(n.replace("ankle", "paw") for n in skeleton.names)
     footless = Skeleton(names, skeleton.parents, skeleton.offsets, skeleton.end_offsets)
     body = BodyModel(names, body.parents, body.mass, body.com, body.inertia, {}, body.total_mass, 1.6, "s")
     with pytest.raises(MotionError, match="still.bvh: skeleton has no foot segment"):
         clip_dynamics(still_motion(footless), body, DynamicsSettings())
+
+
+def canonical_standing_body() -> tuple[Skeleton, BodyModel]:
+    """The full canonical skeleton in its T pose (what ``read_clip`` gives), 2.5 kg per
+    segment at mid-bone, four sole points per foot 8 cm below the ankle."""
+    from families import canonical_test_motion
+
+    from torquelimits.core.canonical import REST_DIRECTIONS
+
+    skeleton = canonical_test_motion(n_frames=1).skeleton
+    n = skeleton.n_joints
+    mass = np.full(n, 2.5)
+    com = np.array([0.1 * REST_DIRECTIONS.get(name, np.zeros(3)) for name in skeleton.names])
+    inertia = np.stack([np.diag([0.02, 0.02, 0.01])] * n)
+    sole = np.array([[0.0, 0.05, -0.08], [0.0, -0.15, -0.08], [0.03, -0.1, -0.08], [-0.03, -0.1, -0.08]])
+    body = BodyModel(skeleton.names, skeleton.parents, mass, com, inertia, {"ankle_left": sole, "ankle_right": sole},
+                     total_mass=float(mass.sum()), height=1.72, subject="s")
+    return skeleton, body
 
 
 def test_too_short_clip_and_nan_frames_are_rejected_not_nan_torques(tmp_path):
@@ -115,9 +133,10 @@ def test_too_short_clip_and_nan_frames_are_rejected_not_nan_torques(tmp_path):
 
     from torquelimits.ingest.bvh import write_bvh
 
-    skeleton, body = standing_body()
+    skeleton, body = canonical_standing_body()
     # BVH files of the standing body: a good one, a short one, one with NaN in a frame.
-    good = still_motion(skeleton)
+    good = Motion(skeleton, np.tile([0.0, 0.0, 0.08 + 0.93], (120, 1)),
+                  np.tile([0.0, 0.0, 0.0, 1.0], (120, skeleton.n_joints, 1)), 120.0, "still", "s", "still.bvh")
     write_bvh(good, tmp_path / "s_good.bvh", up_axis="z")
     write_bvh(Motion(skeleton, good.root_position[:8], good.rotations[:8], 120.0), tmp_path / "s_short.bvh",
               up_axis="z")
@@ -136,7 +155,7 @@ def test_too_short_clip_and_nan_frames_are_rejected_not_nan_torques(tmp_path):
     assert "s_short.bvh" in reasons["s_short"] and "frames" in reasons["s_short"]
     assert "s_nan.bvh" in reasons["s_nan"] and "NaN" in reasons["s_nan"]
     samples = pd.read_parquet(out)
-    assert len(samples) == 120 * 7 and np.isfinite(samples[["tau_x", "tau_y", "tau_z"]].to_numpy()).all()
+    assert len(samples) == 120 * (skeleton.n_joints - 1) and np.isfinite(samples[["tau_x", "tau_y", "tau_z"]].to_numpy()).all()
     with pytest.raises(MotionError):
         process_shard(manifest, corpus, {"s": body}, DynamicsSettings(), str(out), strict=True)
 
@@ -152,7 +171,7 @@ def test_cmu_walk_joint_torque_peaks_in_published_range(cmu_walk_dynamics):
     motion, body, result = cmu_walk_dynamics
     table = samples_table(motion, result, "cmu").to_pandas()
     ok = table[table["qp_status"] == "ok"]
-    for joint in ("LeftUpLeg", "RightUpLeg", "LeftLeg", "RightLeg", "LeftFoot", "RightFoot"):
+    for joint in ("hip_left", "hip_right", "knee_left", "knee_right", "ankle_left", "ankle_right"):
         tau = ok.loc[ok["joint"] == joint, ["tau_x", "tau_y", "tau_z"]].to_numpy()
         peak = np.percentile(np.abs(tau).max(axis=1), 99) / body.total_mass  # robust peak, N·m/kg
         assert 0.3 < peak < 2.5, (joint, peak)

@@ -16,7 +16,7 @@ import numpy as np
 import pandas as pd
 
 from torquelimits.dynamics.shard import samples_table
-from torquelimits.limits.coordinates import hinge_coordinates, orient_flexion_axis, principal_rotation_axis
+from torquelimits.limits.coordinates import anatomical_hinge_coordinates, flexion_axis
 
 G = 9.81
 
@@ -38,11 +38,13 @@ def test_walking_knee_extension_torque_is_below_maximal_voluntary_torque(shared_
                 & (table.age_group == "18-25")].iloc[0]
     motion, body, result = cmu_walk_dynamics
     samples = samples_table(motion, result, "cmu").to_pandas()
-    knee = samples[(samples.joint == "LeftLeg") & (samples.qp_status == "ok")]
+    knee = samples[(samples.joint == "knee_left") & (samples.qp_status == "ok")]
     rotvec = knee[["rot_x", "rot_y", "rot_z"]].to_numpy()
-    axis = orient_flexion_axis(rotvec, principal_rotation_axis(rotvec))
-    angle, velocity, torque = hinge_coordinates(rotvec, knee[["omega_x", "omega_y", "omega_z"]].to_numpy(),
-                                                knee[["tau_x", "tau_y", "tau_z"]].to_numpy(), axis)
+    axis = flexion_axis(rotvec, "knee_left")
+    # Anatomical flexion (0 = straight leg), as Anderson's knee angle.
+    angle, velocity, torque = anatomical_hinge_coordinates(
+        rotvec, knee[["omega_x", "omega_y", "omega_z"]].to_numpy(), knee[["tau_x", "tau_y", "tau_z"]].to_numpy(),
+        "knee_left", axis)
     assert 0.9 < np.ptp(angle) < 1.5, "walking knee flexion spans about 60-70 degrees"
     extending = torque < 0  # extension torque is negative in the package's convention
     # Knee extension is concentric while the knee extends (flexion velocity < 0). Anderson

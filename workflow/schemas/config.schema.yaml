@@ -40,11 +40,11 @@ properties:
           description: "Skeleton family (auto = detect from the hierarchy) or {base, joints: {file joint: canonical joint or null}}."
           default: auto
           oneOf:
-            - {enum: [auto, none, cmu_cgspeed, cmu_daz, bandai_namco, reallusion_cc, lafan1, mixamo, motionbuilder, cmu_asf, smpl]}
+            - {enum: [auto, none, cmu_cgspeed, cmu_daz, bandai_namco, reallusion_cc, lafan1, mixamo, motionbuilder, cmu_asf, smpl, canonical]}
             - type: object
               additionalProperties: false
               properties:
-                base: {enum: [auto, none, cmu_cgspeed, cmu_daz, bandai_namco, reallusion_cc, lafan1, mixamo, motionbuilder, cmu_asf, smpl]}
+                base: {enum: [auto, none, cmu_cgspeed, cmu_daz, bandai_namco, reallusion_cc, lafan1, mixamo, motionbuilder, cmu_asf, smpl, canonical]}
                 joints: {type: object, additionalProperties: {type: [string, "null"]}}
         subjects: {type: [string, "null"], default: null, description: "CSV: subject,height_m,mass_kg,gender."}
         shards: {type: integer, minimum: 1, maximum: 10000}

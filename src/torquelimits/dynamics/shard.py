@@ -40,8 +40,7 @@ from torquelimits.dynamics.rnea import external_generalized_forces, rnea
 #: 2880-frame clips), small enough to bound memory (benchmarks/bench_dynamics.py prints it).
 BATCH_FRAMES = 16384
 #: Feet the stage requires: a clip whose skeleton has none of them cannot stand on the ground.
-FOOT_SEGMENTS = ("ankle_left", "ankle_right", "toe_left", "toe_right", "LeftFoot", "RightFoot", "LeftToeBase",
-                 "RightToeBase")
+FOOT_SEGMENTS = ("ankle_left", "ankle_right", "toe_left", "toe_right")
 
 
 @dataclass(frozen=True)

@@ -84,11 +84,14 @@ PRESETS: dict[str, tuple[str, dict[str, str]]] = {
          "neck": "neck", "head": "head", "{S}_hip": "hip", "{S}_knee": "knee", "{S}_ankle": "ankle",
          "{S}_foot": "toe", "{S}_collar": "clavicle", "{S}_shoulder": "shoulder", "{S}_elbow": "elbow",
          "{S}_wrist": "wrist"}, "left", "right")),
+    "canonical": ("already on the canonical joints (pelvis, hip_left, knee_left, ...)",
+                  {name: name for name in CANONICAL_JOINTS}),
 }
 
 #: Family detection, first match wins: (family, predicate on the set of prefix-stripped names
 #: and on the raw names).
 SIGNATURES: tuple[tuple[str, Any], ...] = (
+    ("canonical", lambda names, raw: {"pelvis", "hip_left", "knee_left"} <= names),
     ("mixamo", lambda names, raw: any(_PREFIX.match(n) for n in raw)),
     ("reallusion_cc", lambda names, raw: "CC_Base_Hip" in names),
     ("bandai_namco", lambda names, raw: {"UpperLeg_L", "LowerLeg_L"} <= names),
