@@ -36,21 +36,49 @@ def grid_box(extents, divisions) -> trimesh.Trimesh:
     return mesh
 
 
+#: Joint positions (m) of the synthetic SMPL body in its Y-up template, SMPL's joint order
+#: (+X the subject's left, facing +Z): hips, knees, ankles and spine like an adult's, arms
+#: hanging inside the 0.3 m wide box, toes forward on the front face.
+SMPL_TEST_JOINTS = np.array([
+    [0, 0.05, 0], [0.08, -0.03, 0], [-0.08, -0.03, 0], [0, 0.15, 0], [0.09, -0.42, 0], [-0.09, -0.42, 0],
+    [0, 0.27, 0], [0.09, -0.78, 0], [-0.09, -0.78, 0], [0, 0.33, 0], [0.09, -0.82, 0.1], [-0.09, -0.82, 0.1],
+    [0, 0.52, 0], [0.05, 0.46, 0], [-0.05, 0.46, 0], [0, 0.62, 0], [0.13, 0.45, 0], [-0.13, 0.45, 0],
+    [0.14, 0.17, 0], [-0.14, 0.17, 0], [0.14, -0.08, 0], [-0.14, -0.08, 0], [0.14, -0.15, 0], [-0.14, -0.15, 0]])
+
+
+def _surface_regressor(v: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """Weights (len(v),) on box-surface vertices that average exactly to ``target``: bilinear
+    on the front (z = +0.1) face's grid, and half of it mirrored on the back face when the
+    target lies mid-depth (z = 0)."""
+    weights = np.zeros(len(v))
+    faces = [(0.1, 1.0)] if target[2] > 0.05 else [(0.1, 0.5), (-0.1, 0.5)]
+    for z, share in faces:
+        on = np.flatnonzero(np.abs(v[:, 2] - z) < 1e-9)
+        xs, ys = np.unique(v[on, 0]), np.unique(v[on, 1])
+        i = int(np.clip(np.searchsorted(xs, target[0]) - 1, 0, len(xs) - 2))
+        k = int(np.clip(np.searchsorted(ys, target[1]) - 1, 0, len(ys) - 2))
+        a = (target[0] - xs[i]) / (xs[i + 1] - xs[i])
+        b = (target[1] - ys[k]) / (ys[k + 1] - ys[k])
+        for x, wx in ((xs[i], 1 - a), (xs[i + 1], a)):
+            for y, wy in ((ys[k], 1 - b), (ys[k + 1], b)):
+                vertex = on[np.flatnonzero((np.abs(v[on, 0] - x) < 1e-9) & (np.abs(v[on, 1] - y) < 1e-9))[0]]
+                weights[vertex] += share * wx * wy
+    return weights
+
+
 def synthetic_smpl(n_shape: int = 10) -> dict[str, np.ndarray]:
-    """An SMPL-layout model: a closed 0.3 x 1.7 x 0.2 m box (Y up), 24 joints along it,
-    one-hot skinning weights, a regressor averaging 4 vertices per joint, and one shape
-    direction (beta 0 makes the body taller)."""
+    """An SMPL-layout model: a closed 0.3 x 1.7 x 0.2 m box (Y up), 24 joints at human-like
+    places (:data:`SMPL_TEST_JOINTS`, regressed exactly from surface vertices), one-hot
+    skinning weights to the nearest joint, and one shape direction (beta 0 makes the body
+    taller)."""
     box = trimesh.creation.box(extents=[0.3, 1.7, 0.2])
     for _ in range(3):
         box = box.subdivide()
     v = np.array(box.vertices)
-    rng = np.random.default_rng(1)
-    joints = np.column_stack([rng.uniform(-0.1, 0.1, 24), np.linspace(0.8, -0.8, 24), np.zeros(24)])
-    joints[1], joints[2] = [0.1, 0.0, 0.0], [-0.1, 0.0, 0.0]  # left/right hip fix the facing
+    joints = SMPL_TEST_JOINTS
     nearest = np.argmin(np.linalg.norm(v[:, None] - joints[None], axis=2), axis=1)
-    regressor = np.zeros((24, len(v)))
-    for j in range(24):
-        regressor[j, np.argsort(np.linalg.norm(v - joints[j], axis=1))[:4]] = 0.25
+    regressor = np.stack([_surface_regressor(v, p) for p in joints])
+    assert np.allclose(regressor @ v, joints, atol=1e-12)
     shapedirs = np.zeros((len(v), 3, n_shape))
     shapedirs[:, 1, 0] = 0.05 * v[:, 1]
     return dict(v_template=v, shapedirs=shapedirs, J_regressor=regressor, weights=np.eye(24)[nearest],

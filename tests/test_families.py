@@ -10,14 +10,19 @@ from families import FAMILY_STYLE, canonical_test_motion, family_corpus, write_f
 from torquelimits.core.motion import MotionError, standing_height
 from torquelimits.ingest.corpus import read_clip
 from torquelimits.ingest.families import PRESETS, resolve_joint_map
+from torquelimits.ingest.retarget import canonical_motion
 from torquelimits.limits import coordinates as jc
 
 
 @pytest.mark.parametrize("family", sorted(FAMILY_STYLE))
 def test_every_family_is_detected_and_lands_on_the_canonical_motion(tmp_path, family):
-    reference = write_family_clip(family, tmp_path / f"s1_{family}.bvh")
+    written = write_family_clip(family, tmp_path / f"s1_{family}.bvh")
     motion = read_clip(tmp_path / f"s1_{family}.bvh", family_corpus(family))
     assert motion.meta["family"] == family
+    # The written motion itself, retargeted: the same canonical motion (the feet's rest frames
+    # come from the flat-footed frames, so they are not the written ones, but the same).
+    reference = canonical_motion(written)
+    assert reference.meta["family"] == "canonical"
     assert motion.skeleton.names == reference.skeleton.names
     np.testing.assert_allclose(motion.skeleton.offsets, reference.skeleton.offsets, atol=1e-7)
     np.testing.assert_allclose(motion.root_position, reference.root_position, atol=1e-7)

@@ -154,13 +154,19 @@ def test_bad_input_names_the_joint():
         jc.joint_coordinate_table(still, {"knee": {"kind": "hinge", "sides": {"left": "knee_left"}}})
 
 
-def test_default_config_covers_cmu_joints():
+def test_default_config_covers_the_canonical_joints():
+    from torquelimits.core.canonical import CANONICAL_JOINTS, REQUIRED_JOINTS
+
     specs = jc.parse_joint_config()
     names = {s.name: s for s in specs}
     assert names["knee"].kind == "hinge" and names["elbow"].sides == {
-        "left": "LeftForeArm", "right": "RightForeArm"}
+        "left": "elbow_left", "right": "elbow_right"}
     skeleton = {j for s in specs for j in s.sides.values()}
-    assert {"LowerBack", "Spine", "Spine1", "Neck", "Neck1", "LeftHand", "RightFoot"} <= skeleton
+    # Every canonical joint that has a parent is modelled, except the clavicles, toes and head.
+    assert skeleton == set(CANONICAL_JOINTS) - {"pelvis", "clavicle_left", "clavicle_right", "toe_left",
+                                                "toe_right", "head"}
+    # Joints a corpus may lack are optional; the required ones are not.
+    assert all(not s.optional for s in specs if set(s.sides.values()) <= set(REQUIRED_JOINTS))
 
 
 def test_cmu_walk_knee_axis_and_flexion_range():
@@ -169,18 +175,19 @@ def test_cmu_walk_knee_axis_and_flexion_range():
     clip = shared / "mocap" / "cmu" / "02_01.bvh"
     if not clip.is_file():
         pytest.skip(f"CMU test clip not found at {clip} (shared material beside the repo)")
-    from torquelimits.ingest.bvh import read_bvh
+    from torquelimits.ingest.corpus import read_clip
 
-    motion = read_bvh(clip, length_unit=0.056444)
+    motion = read_clip(clip, {"format": "bvh", "length_unit": 0.056444, "up_axis": "y"})
     names = list(motion.skeleton.names)
-    hip_axis = (motion.skeleton.offsets[names.index("LeftUpLeg")]
-                - motion.skeleton.offsets[names.index("RightUpLeg")])
-    lateral = hip_axis / np.linalg.norm(hip_axis)  # left-right axis of the rest pose
+    hip_axis = (motion.skeleton.offsets[names.index("hip_left")]
+                - motion.skeleton.offsets[names.index("hip_right")])
+    lateral = hip_axis / np.linalg.norm(hip_axis)  # left-right axis of the canonical T pose
     for joint in ("knee_left", "knee_right"):
         rot = Rotation.from_quat(motion.rotations[:, names.index(joint)]).as_rotvec()
-        axis = jc.orient_flexion_axis(rot, jc.principal_rotation_axis(rot))
+        axis = jc.flexion_axis(rot, joint)
         assert abs(axis @ lateral) > 0.9, (joint, axis)
-        flexion = jc.twist_angle(rot, axis)
+        zero = np.zeros_like(rot)
+        flexion = jc.anatomical_hinge_coordinates(rot, zero, zero, joint, axis)[0]
         # Normal gait: knee near straight in stance, ~60-70 deg peak in swing.
         assert -0.1 < np.percentile(flexion, 1) < 0.35
         assert np.radians(55) < np.percentile(flexion, 99) < np.radians(80)

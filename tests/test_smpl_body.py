@@ -8,8 +8,8 @@ import types
 import numpy as np
 import pytest
 
-from torquelimits.body.segments import build_body_model
-from torquelimits.body.smpl import CMU_SMPL_SEGMENT_MAP, smpl_body_mesh
+from torquelimits.body.segments import build_body_model, canonical_segment_map
+from torquelimits.body.smpl import CANONICAL_SMPL_SEGMENTS, smpl_body_mesh
 from torquelimits.ingest.smpl_model import SMPL_JOINTS, SMPLModelError, load_smpl_model
 from synthetic import synthetic_smpl as synthetic_model
 
@@ -58,14 +58,15 @@ def test_betas_shape_the_body_and_joints(tmp_path):
 
 
 def test_body_model_from_smpl_on_cmu_skeleton(cmu_walk):
-    from torquelimits.ingest.bvh import read_bvh
+    from torquelimits.ingest.corpus import read_clip
 
-    skeleton = read_bvh(cmu_walk, length_unit=0.056444, up_axis="y").skeleton
+    skeleton = read_clip(cmu_walk, dict(format="bvh", length_unit=0.056444, up_axis="y")).skeleton
     mesh = smpl_body_mesh(synthetic_model(), np.zeros(10))
-    body, report = build_body_model(mesh, skeleton, CMU_SMPL_SEGMENT_MAP, density=985.0,
-                                    contact_segments={})
+    segment_map = canonical_segment_map(skeleton.names, CANONICAL_SMPL_SEGMENTS)
+    assert segment_map["wrist_left"] == ("left_wrist", "left_hand") and segment_map["neck_upper"] == ()
+    body, report = build_body_model(mesh, skeleton, segment_map, density=985.0, contact_segments={})
     np.testing.assert_allclose(body.total_mass, 985.0 * 0.3 * 1.7 * 0.2, rtol=1e-9)
-    assert body.mass[skeleton.index("LHipJoint")] == 0.0
+    assert body.mass[skeleton.index("neck_upper")] == 0.0  # CMU's Neck1 has no SMPL counterpart
     assert len(SMPL_JOINTS) == 24
 
 

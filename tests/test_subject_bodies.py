@@ -59,7 +59,7 @@ def test_unknown_bone_names_subject_and_file(tmp_path):
                    "Zrotation Xrotation Yrotation\n JOINT Knee\n {\n  OFFSET 0 -10 0\n  CHANNELS 3 Zrotation "
                    "Xrotation Yrotation\n  End Site\n  {\n   OFFSET 0 -10 0\n  }\n }\n}\nMOTION\nFrames: 3\n"
                    "Frame Time: 0.01\n" + "0 20 0 0 0 0 0 0 0\n" * 3)
-    with pytest.raises(BodyModelError, match=r"subject s9 \(.*s9_01.bvh\).*'Pelvis' is not in the segment map"):
+    with pytest.raises(BodyModelError, match=r"subject s9 \(.*s9_01.bvh\).*skeleton family not recognised \(joints \['Pelvis', 'Knee'\]"):
         build_subject_models(manifest_of([bvh], ["s9"]), dict(CMU, drop_first_frame=False), dict(density=RHO))
 
 
@@ -70,7 +70,9 @@ def test_amass_subject_on_its_smpl_body(tmp_path):
     clip = tmp_path / "s1" / "walk.npz"
     clip.parent.mkdir()
     betas = np.r_[2.0, np.zeros(15)]  # AMASS stores 16 betas; the model has 10
-    np.savez(clip, poses=np.zeros((5, 72)), trans=np.zeros((5, 3)), betas=betas, mocap_framerate=60.0)
+    poses = np.zeros((5, 72))
+    poses[:, 0] = np.pi / 2  # AMASS roots turn the Y-up template to stand Z up
+    np.savez(clip, poses=poses, trans=np.zeros((5, 3)), betas=betas, mocap_framerate=60.0)
     corpus = dict(name="amass", path=str(tmp_path), format="amass", body_model=str(model_path), frame_rate=None,
                   subjects=None, shards=1)
     (model,), (report,) = build_subject_models(manifest_of([clip], ["s1"]), corpus, dict(density=RHO))

@@ -365,7 +365,11 @@ def build_body_model(
         matrix = global_rotation
         mesh_length = skeleton_length = np.nan
         angle = 0.0
-        if children and not np.isnan(mesh_joint[j, 0]):
+        # A branching root (the pelvis: both hips and the spine) keeps the global alignment,
+        # which the hips already fix: aligning it with its longest child, one hip, would turn
+        # the pelvis mesh by the rigs' difference in hip placement (47° anny against CMU).
+        branching_root = skeleton.parents[j] < 0 and len(children) > 1
+        if children and not branching_root and not np.isnan(mesh_joint[j, 0]):
             c = max(children, key=lambda k: np.linalg.norm(skeleton.offsets[k]))
             v_mesh = global_rotation @ (mesh_joint[c] - mesh_joint[j])
             v_skel = skeleton.offsets[c].copy()
@@ -417,7 +421,8 @@ def build_body_model(
         # ends up in the rest pose (the hand's orientation comes from the skeleton's T-pose).
         chosen = [contact_points_of_part(standing if kind in ("heel_ball", "toe") else local, kind, forward, side)
                   for kind in ((segment_kinds,) if isinstance(segment_kinds, str) else segment_kinds)]
-        contacts[name] = local[np.unique(np.concatenate(chosen))]
+        # Each point once, in the order chosen (heel, medial ball, lateral ball, ...).
+        contacts[name] = local[list(dict.fromkeys(np.concatenate(chosen).tolist()))]
 
     model = BodyModel(
         names=tuple(skeleton.names), parents=skeleton.parents.copy(), mass=mass, com=com,

@@ -9,24 +9,17 @@ from __future__ import annotations
 import numpy as np
 
 from torquelimits.body.segments import BodyMesh
+from torquelimits.ingest.families import PRESETS
 from torquelimits.ingest.smpl_model import SMPL_JOINTS, SMPLModelError
 
-#: SMPL segments onto the CMU BVH skeleton. CMU bones SMPL lacks (LHipJoint, Neck1, the
-#: zero-length LeftHand chain) carry no mesh; SMPL's hand joint goes to the CMU finger base.
-CMU_SMPL_SEGMENT_MAP: dict[str, tuple[str, ...]] = {
-    "Hips": ("pelvis",), "LHipJoint": (), "RHipJoint": (), "LeftUpLeg": ("left_hip",),
-    "RightUpLeg": ("right_hip",), "LeftLeg": ("left_knee",), "RightLeg": ("right_knee",),
-    "LeftFoot": ("left_ankle",), "RightFoot": ("right_ankle",), "LeftToeBase": ("left_foot",),
-    "RightToeBase": ("right_foot",), "LowerBack": ("spine1",), "Spine": ("spine2",),
-    "Spine1": ("spine3",), "Neck": ("neck",), "Neck1": (), "Head": ("head",),
-    "LeftShoulder": ("left_collar",), "RightShoulder": ("right_collar",),
-    "LeftArm": ("left_shoulder",), "RightArm": ("right_shoulder",),
-    "LeftForeArm": ("left_elbow",), "RightForeArm": ("right_elbow",),
-    "LeftHand": ("left_wrist",), "RightHand": ("right_wrist",),
-    "LeftFingerBase": ("left_hand",), "RightFingerBase": ("right_hand",),
-    "LeftHandIndex1": (), "RightHandIndex1": (), "LFingers": (), "RFingers": (), "LThumb": (),
-    "RThumb": (),
-}
+#: SMPL mesh segments carried by each canonical joint (the ``smpl`` family preset read
+#: backwards; SMPL's hand joint goes to the wrist), for an SMPL body on a skeleton of another
+#: family (:func:`torquelimits.body.segments.canonical_segment_map` hands a canonical joint
+#: the skeleton lacks to its carrier; canonical joints SMPL lacks, like ``neck_upper``, get none).
+CANONICAL_SMPL_SEGMENTS: dict[str, tuple[str, ...]] = {
+    canonical: (smpl,) + ((f"{smpl.split('_')[0]}_hand",) if canonical.startswith("wrist") else ())
+    for smpl, canonical in PRESETS["smpl"][1].items()}
+
 
 def smpl_body_mesh(model: dict[str, np.ndarray], betas: np.ndarray, source: str = "smpl",
                    segment_names: tuple[str, ...] | None = None) -> BodyMesh:

@@ -141,6 +141,8 @@ def canonical_motion(motion: Motion, joint_map: Any = "auto") -> Motion:
                 rest[k] = pelvis_axes  # nothing to align with: the pelvis's axes
             else:
                 rest[k] = smallest_rotation(pelvis_axes @ REST_DIRECTIONS[name], bone) @ pelvis_axes
+                if name in LEVEL_JOINTS:
+                    rest[k] = _level_frame(k, name, names, p, o, bone, rest[k])
     r = np.stack([rest[k] for k in range(len(names))])  # (J, 3, 3)
     g = o @ r  # canonical world orientations (T, J, 3, 3)
     local = np.empty_like(g)
@@ -164,6 +166,40 @@ def canonical_motion(motion: Motion, joint_map: Any = "auto") -> Motion:
                                 for j, c in enumerate(carrier_of)})
     return Motion(Skeleton(names, np.array(parents), offsets, end_offsets), p[:, 0].copy(), rotations,
                   motion.frame_rate, motion.clip_id, motion.subject, motion.source, meta)
+
+
+#: Foot segments whose canonical frame is level (Z up) when the foot stands flat, rather than
+#: along their bone: the sole, not the ankle-to-toe line, is what is level at rest.
+LEVEL_JOINTS = ("ankle_left", "ankle_right", "toe_left", "toe_right")
+#: A frame is flat-footed when the foot's joint and its toe (or tip) are both within this of
+#: their lowest 5 % height over the clip, m.
+FLAT_FOOT_TOLERANCE = 0.02
+
+
+def _level_frame(k: int, name: str, names: tuple[str, ...], p: np.ndarray, o: np.ndarray, bone: np.ndarray,
+                 fallback: np.ndarray) -> np.ndarray:
+    """Rest axes (3, 3) of a foot segment in its file joint's frame: Z = the world vertical as
+    the segment sees it while the foot stands flat (mean over the flat-footed frames), -Y =
+    the bone's component across it (forward); ``fallback`` when the clip has no such frame.
+
+    Only world geometry enters (which frames are flat, the vertical), so two files of the
+    same motion give the same axes whatever their rest poses. A foot's bone slopes (CMU 02:
+    the toe joint 14° below the ankle's horizontal), so taking the bone as the forward axis
+    would tilt the sole by that slope in the canonical rest pose.
+    """
+    far = next((names.index(c) for c in ("toe" + name[name.index("_"):],) if c in names and c != name), None)
+    z = p[:, k, 2]
+    z_end = p[:, far, 2] if far is not None else z + np.einsum("tab,b->ta", o[:, k], bone)[:, 2]
+    flat = (z <= np.percentile(z, 5) + FLAT_FOOT_TOLERANCE) & (z_end <= np.percentile(z_end, 5) + FLAT_FOOT_TOLERANCE)
+    if not flat.any():
+        return fallback
+    up = o[flat, k, 2, :].mean(axis=0)  # world Z in the segment's file frame: row 2 of O
+    up /= np.linalg.norm(up)
+    forward = -(bone - (bone @ up) * up)
+    if np.linalg.norm(forward) < 0.2 * np.linalg.norm(bone):  # a bone standing upright: no forward
+        return fallback
+    y = forward / np.linalg.norm(forward)
+    return np.column_stack([np.cross(y, up), y, up])
 
 
 def _expected_parent(name: str, present: set[str]) -> str | None:
