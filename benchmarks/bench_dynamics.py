@@ -31,7 +31,7 @@ import numpy as np
 import pandas as pd
 
 from torquelimits.body.anny import anny_body_mesh, fit_anny_phenotype
-from torquelimits.body.segments import CMU_ANNY_SEGMENT_MAP, build_body_model, read_body_table, write_body_table
+from torquelimits.body.segments import build_body_model, canonical_segment_map, read_body_table, write_body_table
 from torquelimits.dynamics.qp import DEFAULT_EPS, DEFAULT_SOLVER_OPTIONS, solve_group, mapped_qp_function
 from torquelimits.dynamics.contacts import contact_jacobian, pyramid_basis
 from torquelimits.ingest.corpus import read_clip
@@ -59,7 +59,7 @@ def build_corpus(folder: Path, n_frames: int, clip_seconds: float) -> tuple[pd.D
     for subject in pd.read_csv(folder / "subjects.csv").itertuples():
         skeleton = read_clip(next(p for p, s, _ in paths if s == subject.subject), CORPUS).skeleton
         phenotype = fit_anny_phenotype(skeleton, height=subject.height_m)
-        model, _ = build_body_model(anny_body_mesh(phenotype), skeleton, CMU_ANNY_SEGMENT_MAP,
+        model, _ = build_body_model(anny_body_mesh(phenotype), skeleton, canonical_segment_map(skeleton.names),
                                     subject=subject.subject)
         models.append(model)
     body_path = folder / "bodies.parquet"
@@ -99,8 +99,9 @@ def main() -> None:
         folder = Path(tmp)
         manifest, body_path = build_corpus(folder, args.frames, args.clip_seconds)
         frames = int(manifest["frames"].sum())
-        print(f"corpus: {len(manifest)} clips of {args.clip_seconds:g} s, {frames} frames, 31 joints, "
-              "CMU-style BVH at 120 Hz")
+        n_joints = read_clip(manifest["path"].iloc[0], CORPUS).skeleton.n_joints
+        print(f"corpus: {len(manifest)} clips of {args.clip_seconds:g} s, {frames} frames, CMU-style BVH (31 joints) "
+              f"at 120 Hz, {n_joints} canonical joints")
 
         # Warm-up (CasADi Function construction per contact count), then the timed runs.
         run_shard(manifest.iloc[:10], body_path, folder / "warm.parquet", args.threads)

@@ -17,12 +17,11 @@ SHARED = Path(__file__).resolve().parents[2] / "shared"
 #: de Leva 1996 (J. Biomech. 29:1223-1230), males: % of body mass (trunk = its three parts).
 DE_LEVA = {"thigh": 14.16, "shank": 4.33, "foot": 1.37, "upper arm": 2.71, "forearm": 1.62, "hand": 0.61,
            "head + neck": 6.94, "trunk": 43.46}
-SEGMENTS = {"thigh": ["LeftUpLeg"], "shank": ["LeftLeg"], "foot": ["LeftFoot", "LeftToeBase"],
-            "upper arm": ["LeftArm"], "forearm": ["LeftForeArm"],
-            "hand": ["LeftHand", "LeftFingerBase", "LeftHandIndex1", "LThumb"],
-            "head + neck": ["Neck", "Neck1", "Head"],
-            "trunk": ["Hips", "LHipJoint", "RHipJoint", "LowerBack", "Spine", "Spine1", "LeftShoulder",
-                      "RightShoulder"]}
+#: Canonical segments making up each of de Leva's segments (left side).
+SEGMENTS = {"thigh": ["hip_left"], "shank": ["knee_left"], "foot": ["ankle_left", "toe_left"],
+            "upper arm": ["shoulder_left"], "forearm": ["elbow_left"], "hand": ["wrist_left"],
+            "head + neck": ["neck", "neck_upper", "head"],
+            "trunk": ["pelvis", "spine_lower", "spine_middle", "spine_upper", "clavicle_left", "clavicle_right"]}
 CORPUS = {"name": "cmu", "format": "bvh", "length_unit": 0.0254 / 0.45, "up_axis": "y"}
 
 

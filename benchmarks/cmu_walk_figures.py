@@ -20,25 +20,26 @@ REPO = Path(__file__).resolve().parents[1]
 SHARED = REPO.parent / "shared"
 sys.path.insert(0, str(REPO / "tests"))
 from test_published_strength import anderson_active_torque
-from torquelimits.ingest.bvh import read_bvh
+from torquelimits.ingest.corpus import read_clip
 from torquelimits.dynamics.shard import DynamicsSettings, clip_dynamics, samples_table
-from torquelimits.limits.coordinates import hinge_coordinates, orient_flexion_axis, principal_rotation_axis
+from torquelimits.limits.coordinates import anatomical_hinge_coordinates, flexion_axis
 from torquelimits.body.subjects import SubjectInfo, build_subject_model
 p = str(SHARED / 'mocap/cmu/02_01.bvh')
-body, _ = build_subject_model("02", p, {"name": "cmu", "format": "bvh", "length_unit": 0.0254/0.45, "up_axis": "y"}, {"density": 985.0}, info=SubjectInfo(height=1.75, gender=0.0))
-m = read_bvh(p, length_unit=0.0254/0.45)
+corpus = {"name": "cmu", "format": "bvh", "length_unit": 0.0254/0.45, "up_axis": "y"}
+body, _ = build_subject_model("02", p, corpus, {"density": 985.0}, info=SubjectInfo(height=1.75, gender=0.0))
+m = read_clip(p, corpus, clip_id="02_01", subject="02")
 r = clip_dynamics(m, body, DynamicsSettings())
 s = samples_table(m, r, "cmu").to_pandas()
 row = pd.read_csv(SHARED / 'reference/anderson2007_table3.csv').query("joint=='knee' and direction=='extension' and sex=='male' and age_group=='18-25'").iloc[0]
-for j in ['LeftLeg', 'RightLeg']:
+for j in ['knee_left', 'knee_right']:
     k = s[(s.joint == j) & (s.qp_status == 'ok')]
     rv = k[['rot_x','rot_y','rot_z']].to_numpy()
-    ax = orient_flexion_axis(rv, principal_rotation_axis(rv))
-    a, v, t = hinge_coordinates(rv, k[['omega_x','omega_y','omega_z']].to_numpy(), k[['tau_x','tau_y','tau_z']].to_numpy(), ax)
+    ax = flexion_axis(rv, j)
+    a, v, t = anatomical_hinge_coordinates(rv, k[['omega_x','omega_y','omega_z']].to_numpy(), k[['tau_x','tau_y','tau_z']].to_numpy(), j, ax)
     sel = (t < 0) & (-v > -1.3) & (-v < 2.6) & (a > 0) & (a < 1.75)
     cap = anderson_active_torque(row, a[sel], -v[sel], body.total_mass, body.height)
     print(j, 'flexion range deg', np.degrees([a.min(), a.max()]).round(1), 'peak ext torque N·m/kg', round((-t).max()/body.total_mass, 2), 'peak flex', round(t.max()/body.total_mass,2), 'max demand/MVT', round(float(np.max(-t[sel]/cap)), 2))
-for j in ['LeftUpLeg','LeftLeg','LeftFoot','RightUpLeg','RightLeg','RightFoot']:
+for j in ['hip_left','knee_left','ankle_left','hip_right','knee_right','ankle_right']:
     k = s[(s.joint == j) & (s.qp_status == 'ok')]
     tau = np.abs(k[['tau_x','tau_y','tau_z']].to_numpy()).max(1)
     print(j, 'p99 |tau| N·m/kg', round(np.percentile(tau, 99)/body.total_mass, 2))

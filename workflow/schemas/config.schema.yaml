@@ -31,7 +31,7 @@ properties:
         path: {type: string}
         format: {enum: [bvh, amass, asf], description: "bvh, amass (.npz) or asf (.amc clips with their .asf skeleton)."}
         length_unit: {type: number, exclusiveMinimum: 0, default: 1.0, description: m per file length unit (BVH).}
-        up_axis: {enum: [y, z], default: y}
+        up_axis: {enum: [y, z, auto], default: y, description: "File axis that points up (BVH, ASF); auto: the axis the body stands along."}
         frame_rate: {type: [number, "null"], exclusiveMinimum: 0, default: null}
         drop_first_frame: {enum: [auto, true, false], default: auto}
         body_model: {type: [string, "null"], default: null, description: SMPL-family model file (AMASS).}

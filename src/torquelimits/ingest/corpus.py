@@ -20,9 +20,9 @@ import pandas as pd
 
 from torquelimits.ingest.amass import read_amass
 from torquelimits.ingest.asf import read_asf_amc
-from torquelimits.ingest.bvh import read_bvh
+from torquelimits.ingest.bvh import UP_AXIS_TO_Z, read_bvh
 from torquelimits.ingest.retarget import canonical_motion
-from torquelimits.core.motion import Motion, MotionError, check_motion
+from torquelimits.core.motion import Motion, MotionError, check_motion, forward_kinematics
 
 CLIP_SUFFIXES = {"bvh": (".bvh",), "amass": (".npz",), "asf": (".amc",)}
 MANIFEST_COLUMNS = ["clip_id", "path", "sha256", "frames", "frame_rate", "duration", "subject", "shard"]
@@ -38,6 +38,41 @@ def read_clip(path: str | Path, corpus: dict[str, Any], clip_id: str | None = No
     MotionError
         Naming the file and the problem.
     """
+    # AMASS clips are Z up by construction (the reader turns SMPL's Y-up template).
+    up_axis = "z" if corpus.get("format") == "amass" else str(corpus.get("up_axis", "y")).lower()
+    if up_axis == "auto":
+        motion = _read_canonical(path, dict(corpus, up_axis="z"), clip_id, subject)
+        found = standing_axis(motion, "z")
+        if found not in UP_AXIS_TO_Z:
+            raise MotionError(f"{path}: the body stands along the file's {found} axis; only +y and +z "
+                              "up axes are supported")
+        if found != "z":
+            motion = _read_canonical(path, dict(corpus, up_axis=found), clip_id, subject)
+    else:
+        motion = _read_canonical(path, corpus, clip_id, subject)
+        found = standing_axis(motion, up_axis)
+        if found != up_axis:
+            raise MotionError(f"{path}: the body stands along the file's {found} axis, but the corpus says "
+                              f"up_axis {up_axis!r}; set the corpus up_axis to {found.lstrip('+')!r} (or 'auto')")
+    check_motion(motion)
+    return motion
+
+
+def standing_axis(motion: Motion, up_axis: str) -> str:
+    """The file axis ("x", "y", "z", or with a "-" when negative) along which the body of a
+    canonical ``motion`` read with ``up_axis`` stands: the median over frames of the head's
+    offset from the midpoint of the ankles, taken back into the file's axes."""
+    positions, _ = forward_kinematics(motion.skeleton, motion.root_position, motion.rotations)
+    index = motion.skeleton.index
+    mid_ankles = 0.5 * (positions[:, index("ankle_left")] + positions[:, index("ankle_right")])
+    upward = np.median(positions[:, index("head")] - mid_ankles, axis=0)
+    in_file = UP_AXIS_TO_Z[up_axis].T @ upward  # world = C · file
+    axis = int(np.argmax(np.abs(in_file)))
+    return ("" if in_file[axis] > 0 else "-") + "xyz"[axis]
+
+
+def _read_canonical(path: str | Path, corpus: dict[str, Any], clip_id: str | None, subject: str | None) -> Motion:
+    """The clip read by its format's reader, on the canonical skeleton (not yet checked)."""
     fmt = corpus.get("format", "bvh")
     if fmt == "bvh":
         motion = read_bvh(path, length_unit=corpus.get("length_unit", 1.0), up_axis=corpus.get("up_axis", "y"),
@@ -53,9 +88,7 @@ def read_clip(path: str | Path, corpus: dict[str, Any], clip_id: str | None = No
                               frame_rate=corpus.get("frame_rate"), clip_id=clip_id, subject=subject)
     else:
         raise MotionError(f"{path}: unknown corpus format {fmt!r}")
-    motion = canonical_motion(motion, corpus.get("joint_map", "auto"))
-    check_motion(motion)
-    return motion
+    return canonical_motion(motion, corpus.get("joint_map", "auto"))
 
 
 def file_sha256(path: str | Path) -> str:
