@@ -28,7 +28,7 @@ p = str(SHARED / 'mocap/cmu/02_01.bvh')
 corpus = {"name": "cmu", "format": "bvh", "length_unit": 0.0254/0.45, "up_axis": "y"}
 body, _ = build_subject_model("02", p, corpus, {"density": 985.0}, info=SubjectInfo(height=1.75, gender=0.0))
 m = read_clip(p, corpus, clip_id="02_01", subject="02")
-r = clip_dynamics(m, body, DynamicsSettings())
+r = clip_dynamics(m, body, DynamicsSettings.from_config({}, threads=2))
 s = samples_table(m, r, "cmu").to_pandas()
 row = pd.read_csv(SHARED / 'reference/anderson2007_table3.csv').query("joint=='knee' and direction=='extension' and sex=='male' and age_group=='18-25'").iloc[0]
 for j in ['knee_left', 'knee_right']:

@@ -57,7 +57,7 @@ PUBLISHED = {"running": {"hip": "1.5-2.5", "knee": "2-3", "ankle": "2.5-3.5"},
 def clip_figures(path: Path, subject: str, corpus: dict) -> dict:
     motion = read_clip(path, corpus, clip_id=path.stem, subject=subject)
     body, _ = build_subject_model(subject, str(path), corpus, {"density": 985.0}, info=SubjectInfo(gender=0.0))
-    result = clip_dynamics(motion, body, DynamicsSettings())
+    result = clip_dynamics(motion, body, DynamicsSettings.from_config({}, threads=2))
     weight = body.total_mass * G
     vertical = np.nansum(np.where(result.active, result.forces[..., 2], 0.0), axis=1)
     table = samples_table(motion, result, corpus["name"]).to_pandas()

@@ -51,4 +51,4 @@ def cmu_walk_dynamics(cmu_walk, cmu_walk_body):
     from torquelimits.ingest.corpus import read_clip
 
     motion = read_clip(cmu_walk, CMU_CORPUS, clip_id="02_01", subject="02")
-    return motion, cmu_walk_body, clip_dynamics(motion, cmu_walk_body, DynamicsSettings())
+    return motion, cmu_walk_body, clip_dynamics(motion, cmu_walk_body, DynamicsSettings.from_config({}, threads=2))

@@ -15,6 +15,7 @@ import pandas as pd
 
 from torquelimits.body.segments import plot_segments, write_body_table
 from torquelimits.body.subjects import build_subject_models
+from torquelimits.core.tables import REJECTED_CLIPS, write_table
 
 logging.basicConfig(filename=snakemake.log[0], level=logging.INFO, format="%(asctime)s %(message)s")
 corpus = snakemake.params.corpus
@@ -61,7 +62,7 @@ try:
                      "voxel volume factor %.4f)", model.subject, model.total_mass, model.height, model.bmi,
                      report.body_source, report.clip, report.volume_factor)
     write_body_table(models, snakemake.output.table)
-    rejected.to_parquet(snakemake.output.rejected, index=False)
+    write_table(rejected, REJECTED_CLIPS, snakemake.output.rejected)
 except SystemExit:
     raise
 except Exception:
