@@ -8,9 +8,8 @@ body of the corpus's model file (``corpus["body_model"]``) shaped by the clip's 
 same file and betas from which :func:`torquelimits.ingest.amass.read_amass` built the skeleton, so the
 mesh and skeleton joints coincide.
 
-Decision: each subject's body is fitted to the skeleton of its first clip (by ``clip_id``);
-CMU and AMASS give one skeleton (one set of betas) per subject, so the choice is immaterial
-there, and reading every clip again here would repeat the manifest stage's work.
+Each subject's body is fitted to the skeleton of its first clip (by ``clip_id``) in the
+manifest, read from the corpus's motion store (:mod:`torquelimits.ingest.motion_store`).
 """
 
 from __future__ import annotations
@@ -32,8 +31,9 @@ from torquelimits.body.segments import (
 )
 from torquelimits.body.smpl import smpl_body_mesh
 from torquelimits.core.config import config_section, corpus_config
-from torquelimits.core.motion import MotionError, Skeleton
+from torquelimits.core.motion import Motion, MotionError, Skeleton
 from torquelimits.ingest.corpus import read_clip
+from torquelimits.ingest.motion_store import MotionStore
 from torquelimits.ingest.smpl_model import SMPLModelError, load_smpl_model
 
 #: anny's gender axis: 0 = male, 1 = female.
@@ -176,15 +176,16 @@ def _smpl_body(joint_names: tuple[str, ...], betas: np.ndarray, model_path: str,
                           segment_names=joint_names)
 
 
-def build_subject_model(subject: str, clip_path: str, corpus: Mapping[str, Any],
+def build_subject_model(subject: str, clip: Motion | str, corpus: Mapping[str, Any],
                         body_config: Mapping[str, Any], info: SubjectInfo | None = None,
                         clip_id: str | None = None) -> tuple[BodyModel, SubjectReport]:
-    """Body model of one subject on the skeleton of ``clip_path`` (see the module docstring).
+    """Body model of one subject on the skeleton of a clip (see the module docstring).
 
     Parameters
     ----------
     subject : str
-    clip_path : str, a clip of the subject, read with :func:`torquelimits.ingest.corpus.read_clip`
+    clip : a clip of the subject: its Motion (the workflow's, from the motion store), or
+        the path of its file, read with :func:`torquelimits.ingest.corpus.read_clip`
     corpus : corpus config entry (format, length_unit, up_axis, body_model, ...)
     body_config : the ``body`` config section (density kg/m³, cache_dir, anny_data_dir, voxel_size m);
         missing keys take the schema's defaults
@@ -199,17 +200,19 @@ def build_subject_model(subject: str, clip_path: str, corpus: Mapping[str, Any],
     body_config = config_section("body", dict(body_config))
     corpus = corpus_config(corpus)
     density, voxel_size, fmt = float(body_config["density"]), float(body_config["voxel_size"]), corpus["format"]
+    clip_path = clip.source if isinstance(clip, Motion) else str(clip)
     try:
-        motion = read_clip(clip_path, corpus, clip_id=clip_id, subject=subject)
+        motion = clip if isinstance(clip, Motion) else read_clip(clip, corpus, clip_id=clip_id, subject=subject)
         skeleton = motion.skeleton
         if fmt == "amass":
             if "betas" not in motion.meta:
                 raise BodyModelError(f"{clip_path}: the reader gave no betas")
             # The SMPL mesh has one segment per file joint; each goes to the canonical segment
             # that carries that joint (hands and face joints to the wrist and head).
-            carriers = motion.meta["joint_carriers"]
-            mesh = _smpl_body(tuple(carriers), motion.meta["betas"], str(corpus["body_model"]), clip_path)
-            segment_map = {name: tuple(f for f, c in carriers.items() if c == name) for name in skeleton.names}
+            carriers = [(str(f), str(c)) for f, c in motion.meta["joint_carriers"]]  # file order
+            mesh = _smpl_body(tuple(f for f, _ in carriers), motion.meta["betas"], str(corpus["body_model"]),
+                              clip_path)
+            segment_map = {name: tuple(f for f, c in carriers if c == name) for name in skeleton.names}
             phenotype: dict[str, float] = {}
         elif fmt in ("bvh", "asf"):
             mesh, phenotype = _anny_body(skeleton, info or SubjectInfo(), body_config, density)
@@ -226,16 +229,19 @@ def build_subject_model(subject: str, clip_path: str, corpus: Mapping[str, Any],
 
 
 def build_subject_models(manifest: pd.DataFrame, corpus: Mapping[str, Any], body_config: Mapping[str, Any],
+                         stores: Mapping[int, MotionStore],
                          on_error: Callable[[str, BodyModelError], None] | None = None
                          ) -> tuple[list[BodyModel], list[SubjectReport]]:
     """Body models of every subject of a manifest, subjects in sorted order.
 
     Parameters
     ----------
-    manifest : DataFrame with at least clip_id, path, subject (the corpus manifest)
+    manifest : DataFrame with at least clip_id, path, sha256, subject, shard (the corpus manifest)
     corpus : corpus config entry; its ``subjects`` CSV (or null) gives height_m, mass_kg, gender
     body_config : the ``body`` config section (density kg/m³, cache_dir, anny_data_dir, voxel_size
         m); missing keys take the schema's defaults
+    stores : the corpus's motion store per shard; each subject's first clip is read from
+        the store of its shard, and its content hash must match the manifest
     on_error : called with (subject, error) for a subject whose body cannot be built, which
         is then left out; None: the error is raised
 
@@ -244,12 +250,18 @@ def build_subject_models(manifest: pd.DataFrame, corpus: Mapping[str, Any], body
     models : list of BodyModel, one per subject
     reports : list of SubjectReport, same order
     """
+    for column in ("sha256", "shard"):
+        if column not in manifest.columns:
+            raise BodyModelError(f"manifest lacks column {column!r}")
     corpus = corpus_config(corpus)
     table = read_subjects_table(corpus["subjects"]) if corpus["subjects"] else {}
+    rows = manifest.set_index("clip_id")
     models, reports = [], []
     for subject, (path, clip_id) in _first_clips(manifest).items():
+        row = rows.loc[clip_id]
         try:
-            model, report = build_subject_model(subject, path, corpus, body_config, table.get(subject),
+            motion = stores[int(row["shard"])].read(clip_id, sha256=str(row["sha256"]))
+            model, report = build_subject_model(subject, motion, corpus, body_config, table.get(subject),
                                                 clip_id=clip_id)
         except BodyModelError as error:
             if on_error is None:

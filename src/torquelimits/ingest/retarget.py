@@ -78,7 +78,8 @@ def canonical_motion(motion: Motion, joint_map: Any = "auto") -> Motion:
     Returns
     -------
     Motion whose skeleton joints are canonical names in canonical order; ``meta`` adds
-    ``family``, ``joint_carriers`` (file joint -> canonical segment that carries it) and
+    ``family``, ``joint_carriers`` ([file joint, canonical segment that carries it] for every
+    file joint, in file order: a list, so that it survives the motion store's JSON) and
     ``offset_spread_m`` (largest deviation of a canonical offset over the clip, m)
 
     Raises
@@ -162,8 +163,8 @@ def canonical_motion(motion: Motion, joint_map: Any = "auto") -> Motion:
             end_offsets[k] = r[k].T @ tip_points[k]
     rotations = Rotation.from_matrix(local.reshape(-1, 3, 3)).as_quat().reshape(motion.n_frames, len(names), 4)
     meta = dict(motion.meta, family=family, offset_spread_m=spread,
-                joint_carriers={skeleton.names[j]: (mapping[skeleton.names[c]] if c >= 0 else "pelvis")
-                                for j, c in enumerate(carrier_of)})
+                joint_carriers=[[skeleton.names[j], mapping[skeleton.names[c]] if c >= 0 else "pelvis"]
+                                for j, c in enumerate(carrier_of)])
     return Motion(Skeleton(names, np.array(parents), offsets, end_offsets), p[:, 0].copy(), rotations,
                   motion.frame_rate, motion.clip_id, motion.subject, motion.source, meta)
 
