@@ -12,10 +12,11 @@ rests for the jump), the frames the QP solved, and the peak sagittal hip, knee a
 torques in N·m/kg (99th percentile over frames and both sides of |τ| about the segment's
 lateral axis, the knee about its flexion axis), next to published ranges:
 
-* running, Schache et al. 2011, "Effect of running speed on lower limb joint kinetics",
-  Med. Sci. Sports Exerc. 43(7):1260-1271, 3.5 m/s; and Novacheck 1998, "The biomechanics of
-  running", Gait & Posture 7:77-95 (3.2 m/s): peak stance hip extensor about 1.5-2.5, knee
-  extensor about 2-3, ankle plantarflexor about 2.5-3.5 N·m/kg;
+* running at about 3-4 m/s, Schache et al. 2011, "Effect of running speed on lower limb joint
+  kinetics", Med. Sci. Sports Exerc. 43(7):1260-1271, and Hamner & Delp 2013, J. Biomech.
+  46:780-787 (the ranges ``benchmarks/validation_figures.py`` quotes; Novacheck 1998, "The
+  biomechanics of running", Gait & Posture 7:77-95, shows the same shapes): hip 1.5-2.6,
+  knee 2.5-3.4, ankle 2.0-3.8 N·m/kg;
 * countermovement jumping, Vanezis and Lees 2005, "A biomechanical analysis of good and
   poor performers of the vertical jump", Ergonomics 48(11-14):1594-1603: peak hip extensor
   about 2-3.5, knee extensor about 1.5-3, ankle plantarflexor about 1.5-2.5 N·m/kg.
@@ -36,7 +37,8 @@ from pathlib import Path
 import numpy as np
 
 from torquelimits.body.subjects import SubjectInfo, build_subject_model
-from torquelimits.dynamics.shard import DynamicsSettings, clip_dynamics, samples_table
+from torquelimits.dynamics.samples import samples_table
+from torquelimits.dynamics.shard import DynamicsSettings, clip_dynamics
 from torquelimits.ingest.corpus import read_clip
 from torquelimits.limits.coordinates import anatomical_hinge_coordinates, flexion_axis
 
@@ -50,7 +52,7 @@ CLIPS = {
                                  dict(name="asf", format="asf", up_axis="auto"), "jumping"),
 }
 #: Published peak sagittal torques, N·m/kg (see the module docstring for the sources).
-PUBLISHED = {"running": {"hip": "1.5-2.5", "knee": "2-3", "ankle": "2.5-3.5"},
+PUBLISHED = {"running": {"hip": "1.5-2.6", "knee": "2.5-3.4", "ankle": "2.0-3.8"},
              "jumping": {"hip": "2-3.5", "knee": "1.5-3", "ankle": "1.5-2.5"}}
 
 

@@ -16,7 +16,7 @@ import sys
 
 import pandas as pd
 
-from torquelimits.body.segments import plot_segments, write_body_table
+from torquelimits.body.files import plot_segments, write_body_table
 from torquelimits.body.subjects import build_subject_models
 from torquelimits.core.atomic import atomic_directory, atomic_path, write_text
 from torquelimits.core.tables import REJECTED_CLIPS, write_table

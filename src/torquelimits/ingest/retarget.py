@@ -79,7 +79,10 @@ def canonical_motion(motion: Motion, joint_map: Any = "auto") -> Motion:
     -------
     Motion whose skeleton joints are canonical names in canonical order; ``meta`` adds
     ``family``, ``joint_carriers`` ([file joint, canonical segment that carries it] for every
-    file joint, in file order: a list, so that it survives the motion store's JSON) and
+    file joint, in file order: a list, so that it survives the motion store's JSON),
+    ``segment_rotations`` ((J, 3, 3) nested lists: R_j, the canonical segment's axes as
+    columns in its file joint's frame, so a vector v in the file segment's frame is R_jᵀ v in
+    the canonical one) and
     ``offset_spread_m`` (largest deviation of a canonical offset over the clip, m)
 
     Raises
@@ -164,7 +167,8 @@ def canonical_motion(motion: Motion, joint_map: Any = "auto") -> Motion:
     rotations = Rotation.from_matrix(local.reshape(-1, 3, 3)).as_quat().reshape(motion.n_frames, len(names), 4)
     meta = dict(motion.meta, family=family, offset_spread_m=spread,
                 joint_carriers=[[skeleton.names[j], mapping[skeleton.names[c]] if c >= 0 else "pelvis"]
-                                for j, c in enumerate(carrier_of)])
+                                for j, c in enumerate(carrier_of)],
+                segment_rotations=r.tolist())
     return Motion(Skeleton(names, np.array(parents), offsets, end_offsets), p[:, 0].copy(), rotations,
                   motion.frame_rate, motion.clip_id, motion.subject, motion.source, meta)
 

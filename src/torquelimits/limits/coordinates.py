@@ -17,6 +17,10 @@ that flexion is positive; hyperextension is negative.  Torque is positive when
 it acts in the flexion direction, so a positive torque at a positive velocity is
 concentric flexion.  Because the angle depends only on the two bone directions,
 it does not depend on how a corpus's joint frames are twisted about the bones.
+
+Over 400 lines: the joint configuration (``DEFAULT_JOINTS``, :func:`parse_joint_config`) and
+the anatomical hinge geometry belong together here until the configuration gets a module of
+its own.
 """
 from __future__ import annotations
 
