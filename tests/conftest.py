@@ -63,3 +63,11 @@ def pytest_collection_modifyitems(config, items):  # noqa: ARG001 - pytest's hoo
     for item in items:
         if ANNY_FIXTURES & set(getattr(item, "fixturenames", ())):
             item.add_marker(pytest.mark.slow)
+
+
+@pytest.fixture(scope="session")
+def small_package(tmp_path_factory) -> Path:
+    """A published two-subject synthetic package with body sizes (tests/package_builder.py)."""
+    from package_builder import build_small_package
+
+    return build_small_package(tmp_path_factory.mktemp("small_package"))
