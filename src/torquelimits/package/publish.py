@@ -2,7 +2,9 @@
 
 A package lives in ``<models_dir>/<name>/<version>/`` and holds one ONNX file per
 joint, side and limit, ``grids.parquet``, ``samples_summary.parquet``,
-``manifest.json``, ``MODEL_CARD.md`` and one Figure-3-style PNG per joint side.
+``plot_samples.parquet``, ``grids_normalised.parquet`` (when the subjects' body sizes are
+given), ``manifest.json``, ``MODEL_CARD.md`` and one Figure-3-style PNG per joint side
+(docs/conventions.md, "Published package"; read back by :mod:`torquelimits.package.load`).
 
 Publishing is atomic: the package is written into a temporary sibling directory and
 renamed into place.  A version is never overwritten.  If it already exists, its
