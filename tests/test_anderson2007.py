@@ -91,3 +91,17 @@ def test_unknown_joints_and_bad_bodies_are_refused():
         a7.hard_limits("knee", np.zeros(1), np.zeros(1), -70, 1.75)
     with pytest.raises(a7.AndersonError, match="female"):
         a7.coefficients("knee", "flexion", "other")
+
+
+def test_ankle_sign_follows_the_plantarflexor_stance_moment(table3):
+    # Positive mean torque: the positive direction is plantarflexion (sign -1), else dorsiflexion.
+    assert a7.hinge_sign("ankle_left", np.array([40.0, 60.0, -5.0])) == -1
+    assert a7.hinge_sign("ankle_left", np.array([-40.0, -60.0, 5.0])) == 1
+    assert a7.hinge_sign("knee_left", np.array([-40.0])) == 1 and a7.hinge_sign("elbow", np.zeros(1)) is None
+    # With sign +1 the ankle's positive (upper) torque is dorsiflexion, peaking at +C3 of dorsiflexion.
+    dorsi = next(r for r in table3 if r["joint"] == "ankle" and r["direction"] == "flexion" and r["sex"] == "male")
+    plantar = next(r for r in table3 if r["joint"] == "ankle" and r["direction"] == "extension" and r["sex"] == "male")
+    lower, upper = a7.hard_limits("ankle", np.array([float(dorsi["C3"]), float(plantar["C3"])]), np.zeros(2),
+                                  70.0, 1.75, sign=1)
+    assert upper[0] == pytest.approx(float(dorsi["peak_isometric_Nm_70kg_1.75m"]), rel=0.01)
+    assert -lower[1] == pytest.approx(float(plantar["peak_isometric_Nm_70kg_1.75m"]), rel=0.01)

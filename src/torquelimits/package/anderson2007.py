@@ -23,11 +23,14 @@ project's positive torque direction is Anderson's ``flexion`` exertion when ``s 
     upper(angle, velocity) = + T_positive_direction(s * angle, w = +velocity)
     lower(angle, velocity) = - T_negative_direction(s * angle, w = -velocity)
 
-(a torque in the positive direction is concentric while the angle grows). The ankle's sign is
--1: the project orients a hinge so that its larger excursion is positive, which at the ankle is
-plantarflexion (gait: about 20 degrees plantarflexion against 10 degrees dorsiflexion), while
-Anderson's positive ankle angle is dorsiflexion. Passive torques are not part of the bound.
-Only numpy: this module is used by the consumer loader.
+(a torque in the positive direction is concentric while the angle grows). Hip and knee: ``s =
++1``, because the project orients a hinge so that its larger excursion is positive, which is
+flexion for both. The ankle's larger excursion is plantarflexion in gait but dorsiflexion in
+squats and crouches, so its sign comes from the data (:func:`hinge_sign`): the net ankle
+moment is plantarflexor through nearly all of stance (the ground force acts ahead of the
+ankle), so the direction of the mean ankle torque is plantarflexion. The package stage records
+the sign of every hinge in the manifest (``anderson2007.signs``). Passive torques are not part
+of the bound. Only numpy: this module is used by the consumer loader.
 """
 from __future__ import annotations
 
@@ -70,7 +73,8 @@ class JointMapping:
     sign: int
 
 
-#: The project's hinge joints with an Anderson model, keyed by anatomical joint name.
+#: The project's hinge joints with an Anderson model, keyed by anatomical joint name; the
+#: ankle's sign is the gait default, replaced by :func:`hinge_sign` where torques are known.
 JOINT_MAPPING: dict[str, JointMapping] = {
     "hip": JointMapping("hip", +1),
     "knee": JointMapping("knee", +1),
@@ -141,8 +145,23 @@ def anatomical_joint(name: str) -> str | None:
     return found[0] if len(found) == 1 else None
 
 
+def hinge_sign(joint: str, torque: np.ndarray) -> int | None:
+    """Sign s (Anderson angle = s x project angle) of a hinge from its torques, N m.
+
+    Ankle: -1 when the mean torque is positive (the positive direction is plantarflexion, the
+    direction of the net stance moment), else +1. Hip and knee: :data:`JOINT_MAPPING`. None for
+    joints without an Anderson model.
+    """
+    anatomical = anatomical_joint(joint)
+    if anatomical is None:
+        return None
+    if anatomical == "ankle":
+        return -1 if float(np.mean(torque)) > 0.0 else 1
+    return JOINT_MAPPING[anatomical].sign
+
+
 def hard_limits(joint: str, angle: np.ndarray, velocity: np.ndarray, mass: float, height: float,
-                sex: str = "male") -> tuple[np.ndarray, np.ndarray]:
+                sex: str = "male", sign: int | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Anderson bound in the project's hinge coordinates.
 
     Parameters
@@ -154,6 +173,9 @@ def hard_limits(joint: str, angle: np.ndarray, velocity: np.ndarray, mass: float
     mass : float, kg
     height : float, m
     sex : {"male", "female"}
+    sign : {+1, -1}, optional
+        Anderson angle = sign x project angle; default :data:`JOINT_MAPPING` (see
+        :func:`hinge_sign` for the ankle).
 
     Returns
     -------
@@ -164,8 +186,11 @@ def hard_limits(joint: str, angle: np.ndarray, velocity: np.ndarray, mass: float
     if anatomical is None:
         raise AndersonError(f"joint {joint!r}: Anderson 2007 covers only {sorted(JOINT_MAPPING)}")
     mapping = JOINT_MAPPING[anatomical]
-    positive, negative = (("flexion", "extension") if mapping.sign > 0 else ("extension", "flexion"))
-    theta = mapping.sign * np.asarray(angle, dtype=float)
+    sign = mapping.sign if sign is None else int(sign)
+    if sign not in (1, -1):
+        raise AndersonError(f"sign must be +1 or -1, got {sign}")
+    positive, negative = (("flexion", "extension") if sign > 0 else ("extension", "flexion"))
+    theta = sign * np.asarray(angle, dtype=float)
     velocity = np.asarray(velocity, dtype=float)
     upper = active_torque(coefficients(mapping.anderson_joint, positive, sex), theta, velocity,
                           mass, height)

@@ -13,26 +13,30 @@ from torquelimits.limits import coordinates as jc
 from torquelimits.limits.fit import FittedLimit
 from torquelimits.package import anderson2007
 from torquelimits.package.figures import surface_figure
+from torquelimits.package.load import joint_key
 from torquelimits.package.provenance import content_config, to_jsonable
 
 
-def anderson_cells(grid, reference_body: Mapping[str, float] | None) -> dict[str, np.ndarray] | None:
+def anderson_cells(grid, reference_body: Mapping[str, float] | None,
+                   signs: Mapping[str, int]) -> dict[str, np.ndarray] | None:
     """Anderson 2007 bound at a grid's cell centres for the reference body, or None.
 
+    ``signs``: Anderson angle sign per public joint name (manifest ``anderson2007.signs``).
     Returns ``{"upper": (A, V), "lower": (A, V)}`` N m for hinge hips, knees and ankles.
     """
-    if (not reference_body or grid.kind != jc.HINGE
-            or anderson2007.anatomical_joint(grid.joint) is None):
+    name = joint_key(grid.joint, grid.side)
+    if not reference_body or grid.kind != jc.HINGE or name not in signs:
         return None
     ga, gv = np.meshgrid(grid.angle_centres, grid.velocity_centres, indexing="ij")
     lower, upper = anderson2007.hard_limits(grid.joint, ga, gv, reference_body["mass_kg"],
-                                            reference_body["height_m"])
+                                            reference_body["height_m"], sign=signs[name])
     return {"upper": upper, "lower": lower}
 
 
-def share_inside_hard_limit(grid, reference_body: Mapping[str, float] | None) -> float | None:
+def share_inside_hard_limit(grid, reference_body: Mapping[str, float] | None,
+                            signs: Mapping[str, int]) -> float | None:
     """Share of a grid's data-driven (not filled) cells inside the Anderson bound (Figure 3)."""
-    hard = anderson_cells(grid, reference_body)
+    hard = anderson_cells(grid, reference_body, signs)
     if hard is None:
         return None
     inside = (grid.limits["upper"] <= hard["upper"]) & (grid.limits["lower"] >= hard["lower"])
@@ -41,7 +45,8 @@ def share_inside_hard_limit(grid, reference_body: Mapping[str, float] | None) ->
 
 
 def write_plots(directory: Path, fitted: Sequence[FittedLimit], coords: pd.DataFrame,
-                plots: Mapping[str, Any], reference_body: Mapping[str, float] | None = None) -> list[str]:
+                plots: Mapping[str, Any], reference_body: Mapping[str, float] | None = None,
+                anderson_signs: Mapping[str, int] | None = None) -> list[str]:
     """Figure-3-style plots: limit surfaces over (angle, velocity), samples as dots.
 
     One PNG per joint side; the surfaces are the (filled) grid values at the cell
@@ -73,7 +78,8 @@ def write_plots(directory: Path, fitted: Sequence[FittedLimit], coords: pd.DataF
         surface_figure(directory / name, f"{joint} ({side})", grid.angle_centres,
                        grid.velocity_centres, surfaces, labels,
                        {c: inside[c].to_numpy() for c in ("angle", "velocity", "torque")},
-                       anderson_cells(grid, reference_body), grid.kind, plots["dpi"])
+                       anderson_cells(grid, reference_body, anderson_signs or {}), grid.kind,
+                       plots["dpi"])
         names.append(name)
     return names
 
@@ -81,7 +87,8 @@ def write_plots(directory: Path, fitted: Sequence[FittedLimit], coords: pd.DataF
 def model_card(name: str, version: str, fitted: Sequence[FittedLimit], coords: pd.DataFrame,
                limits: Mapping[str, Any], full_config: Mapping[str, Any],
                inputs: Mapping[str, Any], hinge_axes: pd.DataFrame,
-               reference_body: Mapping[str, float] | None = None) -> str:
+               reference_body: Mapping[str, float] | None = None,
+               anderson_signs: Mapping[str, int] | None = None) -> str:
     """Text of ``MODEL_CARD.md``."""
     corpora = sorted(coords["corpus"].unique())
     n_clips = coords[["corpus", "clip"]].drop_duplicates().shape[0]
@@ -135,7 +142,7 @@ def model_card(name: str, version: str, fitted: Sequence[FittedLimit], coords: p
             if key in seen:
                 continue
             seen.add(key)
-            share = share_inside_hard_limit(item.grid, reference_body)
+            share = share_inside_hard_limit(item.grid, reference_body, anderson_signs or {})
             if share is not None:
                 note = f"{share:.0%} of cells inside"
             elif anderson2007.anatomical_joint(item.grid.joint) is not None:

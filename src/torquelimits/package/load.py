@@ -310,12 +310,17 @@ class TorqueLimits:
                     ) -> tuple[np.ndarray, np.ndarray] | None:
         """Anderson et al. 2007 bound (lower, upper), N m, in the package's hinge convention.
 
+        The angle sign is the package's (manifest ``anderson2007.signs``).
+
         None for joints the model does not cover (3-DoF magnitudes, elbows, ...). The body is
         ``body_mass``/``height`` if given, else :meth:`body`.
         """
         name = self._name(joint)
+        signs = (self.manifest.get("anderson2007") or {}).get("signs")
         if self._kind[name] != "hinge" or anderson2007.anatomical_joint(self._pair[name][0]) is None:
             return None
+        # Packages record each hinge's angle sign; older ones get the module's defaults.
+        sign = signs.get(name) if signs else None
         if body_mass is None or height is None:
             body = self.body()
             if not body:
@@ -323,7 +328,8 @@ class TorqueLimits:
             body_mass, height = body["mass_kg"], body["height_m"]
         angle, velocity = np.broadcast_arrays(np.asarray(angle, dtype=float),
                                               np.asarray(velocity, dtype=float))
-        return anderson2007.hard_limits(self._pair[name][0], angle, velocity, body_mass, height, sex)
+        return anderson2007.hard_limits(self._pair[name][0], angle, velocity, body_mass, height, sex,
+                                        sign=sign)
 
 
 def load(path: str | Path, body_mass: float | None = None, height: float | None = None) -> TorqueLimits:

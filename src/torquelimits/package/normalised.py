@@ -15,6 +15,7 @@ import pandas as pd
 
 from torquelimits.limits import grids as lg
 from torquelimits.limits.fit import FittedLimit
+from torquelimits.package import anderson2007
 from torquelimits.package.load import NORMALISED_GRIDS, NORMALISED_UNIT, joint_key
 
 PLOT_SAMPLES = "plot_samples.parquet"
@@ -127,6 +128,21 @@ def data_summary(coords: pd.DataFrame) -> dict[str, Any]:
             "subjects": int(coords[["corpus", "subject"]].drop_duplicates().shape[0])}
 
 
+def anderson_signs(fitted: Sequence[FittedLimit], coords: pd.DataFrame) -> dict[str, int]:
+    """Anderson angle sign of every hinge hip, knee and ankle, keyed by public joint name
+    (:func:`torquelimits.package.anderson2007.hinge_sign`)."""
+    signs = {}
+    for item in fitted:
+        grid = item.grid
+        if grid.kind != "hinge":
+            continue
+        rows = coords[(coords["model_joint"] == grid.joint) & (coords["side"] == grid.side)]
+        sign = anderson2007.hinge_sign(grid.joint, rows["torque"].to_numpy())
+        if sign is not None:
+            signs[joint_key(grid.joint, grid.side)] = sign
+    return signs
+
+
 def write_consumer_files(directory: Path, fitted: Sequence[FittedLimit], coords: pd.DataFrame,
                          limits: Mapping[str, Any], sizes: pd.DataFrame | None
                          ) -> tuple[list[str], dict[str, Any]]:
@@ -137,11 +153,15 @@ def write_consumer_files(directory: Path, fitted: Sequence[FittedLimit], coords:
     files : list of str
         Names written.
     manifest : dict
-        Manifest entries: ``data`` and, with sizes, ``normalisation``.
+        Manifest entries: ``data``, ``anderson2007`` (angle signs) and, with sizes,
+        ``normalisation``.
     """
     directory = Path(directory)
     files = [PLOT_SAMPLES]
-    extra: dict[str, Any] = {"data": data_summary(coords)}
+    extra: dict[str, Any] = {"data": data_summary(coords), "anderson2007": {
+        "signs": anderson_signs(fitted, coords),
+        "rule": "Anderson angle = sign x package angle; hip, knee +1; ankle -1 when the mean "
+                "ankle torque is positive (positive = plantarflexion), else +1"}}
     if sizes is not None:
         used = sizes.merge(coords[["corpus", "subject"]].astype({"subject": str}).drop_duplicates(),
                            on=["corpus", "subject"])

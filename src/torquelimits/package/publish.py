@@ -101,10 +101,11 @@ def write_package(directory: Path, fitted: Sequence[FittedLimit], coords: pd.Dat
     consumer_files, consumer_manifest = write_consumer_files(directory, fitted, coords, limits,
                                                              subject_sizes)
     reference_body = (consumer_manifest.get("normalisation") or {}).get("reference_body")
-    plot_files = write_plots(directory, fitted, coords, limits["plots"], reference_body)
+    signs = consumer_manifest["anderson2007"]["signs"]
+    plot_files = write_plots(directory, fitted, coords, limits["plots"], reference_body, signs)
     (directory / "MODEL_CARD.md").write_text(
         model_card(name, version, fitted, coords, limits, full_config, inputs, hinge_axes,
-                   reference_body),
+                   reference_body, signs),
         encoding="utf-8")
     files = sorted([item.filename for item in fitted] + plot_files + consumer_files
                    + ["grids.parquet", "samples_summary.parquet", "MODEL_CARD.md"])
