@@ -16,6 +16,7 @@ import pandas as pd
 import yaml
 
 import torquelimits
+from torquelimits.core.config import complete_config
 from torquelimits.limits import grids as lg
 from torquelimits.limits.coordinates import joint_coordinate_table
 from torquelimits.limits.fit import resolve_limits_config
@@ -23,9 +24,9 @@ from torquelimits.package.load import joint_key
 
 
 def main(workdir: Path) -> None:
-    config = yaml.safe_load((workdir / "config.yaml").read_text())
+    config = complete_config(yaml.safe_load((workdir / "config.yaml").read_text()))
     limits_config = resolve_limits_config(config["limits"])
-    results = workdir / config.get("results", "results")
+    results = workdir / config["results"]
     package = torquelimits.load(results / "models" / config["model"]["name"] / config["model"]["version"])
     corpus = config["corpora"][0]["name"]
     samples = pd.concat([pd.read_parquet(p) for p in sorted((results / corpus / "samples").glob("shard*[0-9].parquet"))])
