@@ -26,6 +26,7 @@ where ``key=value`` overrides a DynamicsSettings field (e.g. ``effort_weight=1e-
 from __future__ import annotations
 
 import argparse
+import re
 import dataclasses
 import sys
 from pathlib import Path
@@ -64,7 +65,7 @@ JOINTS = {"hip": "UpLeg", "knee": "Leg", "ankle": "Foot"}
 def clip_figures(label: str, relative: str, corpus: dict, info: SubjectInfo | None, settings: DynamicsSettings
                  ) -> tuple[dict, dict | None]:
     path = SHARED / relative
-    corpus = {"name": label, **corpus}
+    corpus = {"name": re.sub(r"[^A-Za-z0-9_-]", "_", label), **corpus}
     stem = path.stem.split("_")[0]
     if info is None:
         info = read_subjects_table(SHARED / corpus.pop("subjects"))[stem]

@@ -139,14 +139,18 @@ def test_anny_adult_plausible(anny_adult):
     # An average-build adult male of 1.75 m: BMI in the normal-to-overweight band.
     assert 18.5 < model.bmi < 30
     frac = dict(zip(model.names, model.mass / model.total_mass))
-    # de Leva 1996 (male): thigh 14.16 %, shank 4.33 %, foot 1.37 %, upper arm 2.71 %. The
-    # tolerances: segment boundaries follow the skinning weights (anny puts the buttock and
-    # the groin in the pelvis, so the thigh is light), not de Leva's bony landmarks: ±3, ±1,
-    # ±0.5 and ±1.5 points.
-    assert abs(frac["LeftUpLeg"] - 0.1416) < 0.03
-    assert abs(frac["LeftLeg"] - 0.0433) < 0.01
-    assert abs(frac["LeftFoot"] + frac["LeftToeBase"] - 0.0137) < 0.005
-    assert abs(frac["LeftArm"] - 0.0271) < 0.015
+    # de Leva 1996 (male), J Biomech 29:1223, Table 4, within ±15 % per segment: thigh 14.16 %,
+    # shank 4.33 %, foot 1.37 %, forearm 1.62 %, hand 0.61 %, head and neck 6.94 % (measured
+    # -7.6, +8.6, +6.9, -7.1, -4.4, -5.8 %; the hip and shoulder boundaries are joint planes,
+    # body/planes.py). The upper arm is the exception: 3.66 % against 2.71 % (+35 %), the mesh
+    # arm's own volume (a shoulder plane only moved it from 3.99 %); bounded at +40 %.
+    de_leva = {("LeftUpLeg",): 0.1416, ("LeftLeg",): 0.0433, ("LeftFoot", "LeftToeBase"): 0.0137,
+               ("LeftForeArm",): 0.0162, ("LeftHand", "LeftFingerBase", "LeftHandIndex1", "LThumb"): 0.0061,
+               ("Head", "Neck", "Neck1"): 0.0694}
+    for names, reference in de_leva.items():
+        share = sum(frac[n] for n in names)
+        assert abs(share / reference - 1) <= 0.15, (names, share)
+    assert 0.0271 < frac["LeftArm"] < 1.4 * 0.0271
     for j in range(len(model.names)):
         if model.mass[j] > 0:
             i1, i2, i3 = np.linalg.eigvalsh(model.inertia[j])

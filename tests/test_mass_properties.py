@@ -6,7 +6,7 @@ import pytest
 import trimesh
 
 from torquelimits.body.mass_properties import (
-    MeshError, interior_voxels, linear_transform, mesh_mass_properties, principal_moments,
+    MeshError, PlaneCut, interior_voxels, linear_transform, mesh_mass_properties, principal_moments,
     rotate_inertia, shift_inertia, voxel_mass_properties)
 from synthetic import grid_box
 
@@ -141,6 +141,18 @@ def test_box_split_in_two_is_exact():
         np.testing.assert_allclose(part.com, [0, 0, z], atol=1e-12)
         # Cubes with their own inertia tile the half box: the textbook tensor, exactly.
         np.testing.assert_allclose(part.inertia, half / 12 * np.diag([0.08, 0.08, 0.08]), rtol=1e-9, atol=1e-15)
+
+
+def test_plane_cut_moves_the_voxels_beyond_its_planes():
+    # The same box, one label everywhere; a cut at z = 0.1 (and x > 0) moves an exact slab.
+    box = grid_box([0.2, 0.2, 0.4], [4, 4, 5])
+    labels = np.zeros(len(box.vertices), int)
+    cut = PlaneCut((0,), 1, np.array([[0.0, 0.0, 0.1], [0.0, 0.0, 0.0]]), np.array([[0, 0, 1.0], [1.0, 0, 0]]))
+    parts, _, _ = voxel_mass_properties(box.vertices, box.faces, labels, 2, RHO, pitch=0.01, cuts=(cut,))
+    slab = RHO * 0.1 * 0.2 * 0.1
+    np.testing.assert_allclose(parts[1].mass, slab, rtol=1e-12)
+    np.testing.assert_allclose(parts[1].com, [0.05, 0, 0.15], atol=1e-12)
+    np.testing.assert_allclose(parts[0].mass + parts[1].mass, RHO * 0.2 * 0.2 * 0.4, rtol=1e-12)
 
 
 def test_sphere_in_three_wedges():

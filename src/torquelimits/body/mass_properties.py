@@ -201,9 +201,38 @@ def interior_voxels(vertices: np.ndarray, faces: np.ndarray, pitch: float, name:
     return origin + (np.column_stack([col // n_cols[1], col % n_cols[1], kz]) + 0.5) * pitch
 
 
+@dataclass(frozen=True)
+class PlaneCut:
+    """Move voxels of some parts to another part where they lie on one side of planes.
+
+    A voxel centre ``c`` labelled in ``sources`` is relabelled ``target`` when
+    ``(c - point_k) · normal_k > 0`` for every plane k (an intersection of half-spaces), e.g.
+    the pelvis tissue distal to the hip-joint plane and lateral to the midline goes to the thigh.
+
+    Attributes
+    ----------
+    sources : tuple of int, labels the cut takes voxels from
+    target : int, label the voxels go to
+    points : (K, 3) float, m, a point of each plane
+    normals : (K, 3) float, the side of each plane that moves
+    """
+
+    sources: tuple[int, ...]
+    target: int
+    points: np.ndarray
+    normals: np.ndarray
+
+    def apply(self, centres: np.ndarray, label: np.ndarray) -> np.ndarray:
+        """Labels (N,) of voxel centres (N, 3) after the cut (a new array)."""
+        side = np.ones(len(centres), bool)
+        for point, normal in zip(np.atleast_2d(self.points), np.atleast_2d(self.normals)):
+            side &= (centres - point) @ normal > 0.0
+        return np.where(side & np.isin(label, self.sources), self.target, label)
+
+
 def voxel_mass_properties(vertices: np.ndarray, faces: np.ndarray, vertex_labels: np.ndarray,
-                          n_labels: int, density: float, pitch: float = 0.004, name: str = "mesh"
-                          ) -> tuple[list[MassProperties], float, int]:
+                          n_labels: int, density: float, pitch: float = 0.004, name: str = "mesh",
+                          cuts: tuple[PlaneCut, ...] = ()) -> tuple[list[MassProperties], float, int]:
     """Mass properties of the parts of a closed solid, partitioned through its interior.
 
     The solid is filled with cubic voxels (:func:`interior_voxels`); each voxel takes the label
@@ -231,6 +260,7 @@ def voxel_mass_properties(vertices: np.ndarray, faces: np.ndarray, vertex_labels
     density : float, kg/m³
     pitch : float, m, voxel edge
     name : str, named in error messages
+    cuts : PlaneCut, applied in order after the nearest-skin labelling
 
     Returns
     -------
@@ -254,6 +284,8 @@ def voxel_mass_properties(vertices: np.ndarray, faces: np.ndarray, vertex_labels
     used = np.unique(np.asarray(faces, dtype=np.int64))
     _, nearest = cKDTree(vertices[used]).query(centres)
     label = labels[used[nearest]]
+    for cut in cuts:  # anatomical planes where the nearest-skin rule puts a boundary elsewhere
+        label = cut.apply(centres, label)
     # Moments about the whole solid's COM keep the sums well conditioned.
     r = centres - whole.com
     count = np.bincount(label, minlength=n_labels).astype(float)

@@ -29,6 +29,7 @@ from torquelimits.body.mass_properties import (
     voxel_mass_properties,
 )
 from torquelimits.core.config import config_section
+from torquelimits.body.planes import anatomical_cuts
 from torquelimits.core.motion import Skeleton, rest_pose
 
 #: Keyword defaults: the config schema's ``body`` section (density kg/m³, voxel_size m).
@@ -162,7 +163,9 @@ def segment_mass_properties(mesh: BodyMesh, density: float = _BODY["density"],
     """Mass properties of every mesh segment, in the mesh frame.
 
     The body's interior is partitioned, not its surface: each voxel of the filled mesh goes to
-    the segment with the largest skinning weight at its nearest skin vertex, and the segments
+    the segment with the largest skinning weight at its nearest skin vertex, then the hip and
+    shoulder boundaries are moved to their joint planes (:mod:`torquelimits.body.planes`, CMU
+    segment names only), and the segments
     are scaled together to the exact mesh volume (see
     :func:`~torquelimits.body.mass_properties.voxel_mass_properties` for what this costs in accuracy).
 
@@ -187,7 +190,7 @@ def segment_mass_properties(mesh: BodyMesh, density: float = _BODY["density"],
         check_closed(mesh.faces, mesh.source)
         props, factor, _ = voxel_mass_properties(
             mesh.vertices, mesh.faces, np.asarray(mesh.weights).argmax(axis=1), len(mesh.segment_names),
-            density, voxel_size, name=mesh.source)
+            density, voxel_size, name=mesh.source, cuts=anatomical_cuts(tuple(mesh.segment_names), mesh.joints))
     except MeshError as error:
         raise BodyModelError(str(error)) from None
     return props, factor
