@@ -54,7 +54,7 @@ def cmu_walk_dynamics(cmu_walk, cmu_walk_body):
 
 
 #: Fixtures that build an Anny body (about 5 s each, 90 s on a machine without Anny's cache).
-ANNY_FIXTURES = {"anny_adult", "cmu_walk_body", "cmu_walk_dynamics"}
+ANNY_FIXTURES = {"anny_adult", "cmu_walk_body", "cmu_walk_dynamics", "opensim_walk"}
 
 
 def pytest_collection_modifyitems(config, items):  # noqa: ARG001 - pytest's hook signature
@@ -62,3 +62,11 @@ def pytest_collection_modifyitems(config, items):  # noqa: ARG001 - pytest's hoo
     for item in items:
         if ANNY_FIXTURES & set(getattr(item, "fixturenames", ())):
             item.add_marker(pytest.mark.slow)
+
+
+@pytest.fixture(scope="session")
+def small_package(tmp_path_factory) -> Path:
+    """A published two-subject synthetic package with body sizes (tests/package_builder.py)."""
+    from package_builder import build_small_package
+
+    return build_small_package(tmp_path_factory.mktemp("small_package"))

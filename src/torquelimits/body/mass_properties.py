@@ -13,6 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 import trimesh
 
+from torquelimits.core.config import config_section
+
 
 class MeshError(ValueError):
     """A mesh or mesh part that cannot give mass properties; the message names it."""
@@ -231,8 +233,9 @@ class PlaneCut:
 
 
 def voxel_mass_properties(vertices: np.ndarray, faces: np.ndarray, vertex_labels: np.ndarray,
-                          n_labels: int, density: float, pitch: float = 0.004, name: str = "mesh",
-                          cuts: tuple[PlaneCut, ...] = ()) -> tuple[list[MassProperties], float, int]:
+                          n_labels: int, density: float, pitch: float = config_section("body")["voxel_size"],
+                          name: str = "mesh", cuts: tuple[PlaneCut, ...] = ()
+                          ) -> tuple[list[MassProperties], float, int]:
     """Mass properties of the parts of a closed solid, partitioned through its interior.
 
     The solid is filled with cubic voxels (:func:`interior_voxels`); each voxel takes the label

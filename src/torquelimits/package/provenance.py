@@ -76,15 +76,6 @@ def content_config(config: Mapping[str, Any], limits: Mapping[str, Any] | None =
     return content
 
 
-def file_sha256(path: Path) -> str:
-    """Hex SHA-256 of a file's bytes."""
-    digest = hashlib.sha256()
-    with open(path, "rb") as handle:
-        for chunk in iter(lambda: handle.read(1 << 20), b""):
-            digest.update(chunk)
-    return digest.hexdigest()
-
-
 def library_versions() -> dict[str, str]:
     """Versions of Python and the libraries that shape the package bytes."""
     from importlib import metadata
