@@ -81,7 +81,8 @@ def clip_figures(path: Path, subject: str, corpus: dict) -> dict:
         peaks[part] = float(np.percentile(np.concatenate(values), 99)) / body.total_mass
     return dict(frames=motion.n_frames, rate=motion.frame_rate, family=motion.meta["family"],
                 mass=body.total_mass, height=body.height, grf=float(vertical.mean() / weight),
-                ok=float(np.mean(result.status == "ok")), peaks=peaks)
+                ok=float(np.mean(result.status == "ok")), infeasible=float(np.mean(result.status == "infeasible")),
+                peaks=peaks)
 
 
 def main() -> None:
@@ -94,7 +95,8 @@ def main() -> None:
         figures = clip_figures(path, subject, corpus)
         rows.append((label, activity, figures))
         print(f"{label}: family {figures['family']}, {figures['frames']} frames at {figures['rate']:g} Hz, "
-              f"body {figures['mass']:.1f} kg / {figures['height']:.2f} m, QP ok on {figures['ok']:.0%} of frames "
+              f"body {figures['mass']:.1f} kg / {figures['height']:.2f} m, QP ok on {figures['ok']:.0%} of frames, "
+              f"infeasible on {figures['infeasible']:.0%} "
               f"({time.perf_counter() - start:.0f} s)")
     print()
     print("| clip | mean vertical GRF / BW | peak hip | peak knee | peak ankle | published (hip / knee / ankle) |")
