@@ -116,7 +116,7 @@ def test_rescaled_limits_follow_the_target_body(small_package):
     from torquelimits.limits.coordinates import joint_coordinate_table
 
     coords, _, _ = joint_coordinate_table(synthetic_samples(two_subjects=True),
-                                          {"knee": {"kind": "hinge", "sides": {"left": "LeftLeg"}}})
+                                          {"knee": {"kind": "hinge", "sides": {"left": "knee_left"}}})
     pooled = absolute.grid("knee_left")
     errors = {"rescaled": 0.0, "absolute": 0.0}
     for subject, (mass, height) in SUBJECT_SIZES.items():

@@ -10,25 +10,28 @@ import pytest
 
 from torquelimits.core.tables import INGEST_REJECTED, MANIFEST, conform
 from torquelimits.core.motion import Motion, MotionError
-from torquelimits.ingest.bvh import read_bvh, write_bvh
-from torquelimits.ingest.corpus import CorpusChangedError, build_manifest, ingest_clips
+from torquelimits.ingest.bvh import write_bvh
+from torquelimits.ingest.corpus import CorpusChangedError, build_manifest, ingest_clips, read_clip
 from torquelimits.ingest.listing import (clip_shard, file_sha256, list_corpus, listing_paths, read_shard_stamp,
                                          write_stamps)
 from torquelimits.ingest.motion_store import MotionStore, MotionStoreError, MotionStoreWriter
 
+from families import canonical_test_motion
 from test_bvh import small_motion
 
 
 @pytest.fixture
 def corpus(tmp_path):
+    """Full-body clips on the canonical skeleton (100 Hz), a truncated one and a 2-frame one."""
     root = tmp_path / "corpus"
     (root / "sub").mkdir(parents=True)
     for k, n in enumerate([40, 60, 25]):
-        write_bvh(small_motion(n_frames=n, seed=k), root / ("sub" if k == 2 else ".") / f"{k + 7:02d}_{k:02d}.bvh")
+        write_bvh(canonical_test_motion(n_frames=n, frame_rate=100.0), root / ("sub" if k == 2 else ".")
+                  / f"{k + 7:02d}_{k:02d}.bvh")
     good = (root / "07_00.bvh").read_text().splitlines()
     (root / "08_bad_truncated.bvh").write_text("\n".join(good[:-4]))
-    m = small_motion()
-    write_bvh(Motion(m.skeleton, m.root_position[:2], m.rotations[:2], 100.0), root / "09_short.bvh")
+    m = canonical_test_motion(n_frames=2, frame_rate=100.0)
+    write_bvh(m, root / "09_short.bvh")
     return {"name": "tiny", "path": str(root), "format": "bvh", "length_unit": 1.0, "up_axis": "y",
             "drop_first_frame": False, "frame_rate": None, "shards": 2}
 
@@ -55,6 +58,18 @@ def test_strict_mode_fails_on_first_bad_clip(corpus, tmp_path):
         build_manifest(corpus, tmp_path / "motions", strict=True)
 
 
+def test_a_skeleton_of_no_known_family_is_rejected_with_the_families_named(corpus, tmp_path):
+    """Decision: no generic fallback. A 5-joint skeleton (no hips, no arms) cannot carry a
+    body; it is rejected, naming the file, the family search and the ``joint_map`` way out."""
+    path = f"{corpus['path']}/10_tiny.bvh"
+    write_bvh(small_motion(n_frames=30), path)
+    manifest, rejected = build_manifest(corpus, tmp_path / "store")
+    assert "10_tiny" not in set(manifest["clip_id"])
+    reason = dict(zip(rejected["clip_id"], rejected["reason"]))["10_tiny"]
+    assert "10_tiny.bvh: skeleton family not recognised" in reason
+    assert "cmu_cgspeed" in reason and "joint_map" in reason
+
+
 def test_manifest_and_store_are_deterministic(corpus, tmp_path):
     a, _ = build_manifest(corpus, tmp_path / "a")
     b, _ = build_manifest(corpus, tmp_path / "b")
@@ -68,7 +83,7 @@ def test_store_gives_back_exactly_what_the_reader_read(corpus, tmp_path):
     for row in manifest.itertuples():
         store = MotionStore(tmp_path / "motions" / f"shard{row.shard}.arrow")
         stored = store.read(row.clip_id, sha256=row.sha256)
-        direct = read_bvh(row.path, length_unit=1.0, drop_first_frame=False, clip_id=row.clip_id, subject=row.subject)
+        direct = read_clip(row.path, corpus, clip_id=row.clip_id, subject=row.subject)  # on the canonical skeleton
         assert stored.skeleton.names == direct.skeleton.names
         for name in ("parents", "offsets", "end_offsets"):
             np.testing.assert_array_equal(getattr(stored.skeleton, name), getattr(direct.skeleton, name))

@@ -5,6 +5,7 @@ import pandas as pd
 import pytest
 
 from torquelimits.body.segments import BodyModelError
+from torquelimits.core.motion import MotionError
 from torquelimits.body.subjects import (
     SubjectInfo, build_subject_models, parse_gender, read_subjects_table)
 from synthetic import synthetic_smpl
@@ -69,17 +70,17 @@ def test_cmu_subject_on_anny(tmp_path, cmu_walk):
     np.testing.assert_allclose(model.mass.sum(), model.total_mass, rtol=1e-12)
 
 
-def test_unknown_bone_names_subject_and_file(tmp_path):
+def test_unknown_skeleton_is_rejected_naming_the_file(tmp_path):
     pytest.importorskip("anny")
     bvh = tmp_path / "s9_01.bvh"
     bvh.write_text("HIERARCHY\nROOT Pelvis\n{\n OFFSET 0 0 0\n CHANNELS 6 Xposition Yposition Zposition "
                    "Zrotation Xrotation Yrotation\n JOINT Knee\n {\n  OFFSET 0 -10 0\n  CHANNELS 3 Zrotation "
                    "Xrotation Yrotation\n  End Site\n  {\n   OFFSET 0 -10 0\n  }\n }\n}\nMOTION\nFrames: 3\n"
                    "Frame Time: 0.01\n" + "0 20 0 0 0 0 0 0 0\n" * 3)
-    with pytest.raises(BodyModelError, match=r"subject s9 \(.*s9_01.bvh\).*'Pelvis' is not in the segment map"):
-        corpus = dict(CMU, drop_first_frame=False)
-        manifest, stores = manifest_of([bvh], ["s9"], corpus)
-        build_subject_models(manifest, corpus, dict(density=RHO), stores)
+    # Rejected when read, before any body is built: the file, and the way out.
+    with pytest.raises(MotionError, match=r"s9_01.bvh: skeleton family not recognised \(joints \['Pelvis', 'Knee'\]"
+                                          r".*joint_map"):
+        manifest_of([bvh], ["s9"], dict(CMU, drop_first_frame=False))
 
 
 def test_amass_subject_on_its_smpl_body(tmp_path):
@@ -89,7 +90,9 @@ def test_amass_subject_on_its_smpl_body(tmp_path):
     clip = tmp_path / "s1" / "walk.npz"
     clip.parent.mkdir()
     betas = np.r_[2.0, np.zeros(15)]  # AMASS stores 16 betas; the model has 10
-    np.savez(clip, poses=np.zeros((5, 72)), trans=np.zeros((5, 3)), betas=betas, mocap_framerate=60.0)
+    poses = np.zeros((5, 72))
+    poses[:, 0] = np.pi / 2  # AMASS roots turn the Y-up template to stand Z up
+    np.savez(clip, poses=poses, trans=np.zeros((5, 3)), betas=betas, mocap_framerate=60.0)
     corpus = dict(name="amass", path=str(tmp_path), format="amass", body_model=str(model_path), frame_rate=None,
                   subjects=None, shards=1)
     manifest, stores = manifest_of([clip], ["s1"], corpus)

@@ -50,7 +50,7 @@ REJECTED_CLIPS = pa.schema([("clip_id", pa.string()), ("path", pa.string()), ("r
 #: once) that clip's id in ``duplicate_of`` ("" otherwise).
 INGEST_REJECTED = pa.schema([("clip_id", pa.string()), ("subject", pa.string()), ("path", pa.string()),
                              ("sha256", pa.string()), ("duplicate_of", pa.string()), ("reason", pa.string())])
-#: Every rejected clip of a corpus, with the stage (``manifest`` or ``dynamics``) that rejected it.
+#: Every rejected clip of a corpus, with the stage (``manifest``, ``body`` or ``dynamics``) that rejected it.
 ALL_REJECTED = REJECTED_CLIPS.append(pa.field("stage", pa.string()))
 
 #: Inertia tensor columns of :data:`BODY_SEGMENTS`, kg·m² about the segment COM, segment axes.

@@ -24,7 +24,7 @@ from typing import Any
 
 from torquelimits.core.atomic import write_text
 
-CLIP_SUFFIXES = {"bvh": (".bvh",), "amass": (".npz",)}
+CLIP_SUFFIXES = {"bvh": (".bvh",), "amass": (".npz",), "asf": (".amc",)}
 SHARD_STAMP_HEADER = "clip_id\tsubject\trelpath\tsize\tsha256\tduplicate_of\n"
 BODY_STAMP_HEADER = "subject\tclip_id\tsha256\n"
 FILES_HEADER = "relpath\tsize\tmtime_ns\tsha256\n"
