@@ -127,3 +127,40 @@ def test_cmu_asf_amc_reads_like_the_cmu_bvh_conversion(shared_dir):
     # A jump: the pelvis rises well above its standing height at take-off.
     z = motion.root_position[:, 2]
     assert z.max() - np.median(z) > 0.15
+
+
+@pytest.mark.parametrize("family", sorted(FAMILY_STYLE))
+def test_every_family_runs_through_ingest_dynamics_and_joint_coordinates(tmp_path, family):
+    """Each family's clip as a corpus folder: the motion store, the dynamics stage on a simple
+    body of its canonical skeleton (2.5 kg per segment at mid-bone, a sole under each ankle;
+    the Anny body is exercised on the real clips), and the limits stage's joint coordinates."""
+    from torquelimits.body.segments import BodyModel
+    from torquelimits.core.canonical import REST_DIRECTIONS
+    from torquelimits.dynamics.shard import DynamicsSettings, process_shard
+    from torquelimits.ingest.corpus import build_manifest
+    from torquelimits.ingest.motion_store import MotionStore
+
+    folder = tmp_path / "clips"
+    folder.mkdir()
+    write_family_clip(family, folder / f"s1_{family}.bvh", canonical_test_motion(n_frames=120, frame_rate=60.0,
+                      names=set(PRESETS[family][1].values())))
+    corpus = dict(family_corpus(family), path=str(folder))
+    manifest, rejected = build_manifest(corpus, tmp_path / "motions", strict=True)
+    store = MotionStore(tmp_path / "motions" / "shard0.arrow")
+    skeleton = store.read(manifest["clip_id"].iloc[0]).skeleton
+    n = skeleton.n_joints
+    sole = np.array([[0.0, 0.05, -0.08], [0.0, -0.15, -0.08], [0.03, -0.1, -0.08], [-0.03, -0.1, -0.08]])
+    body = BodyModel(skeleton.names, skeleton.parents, np.full(n, 2.5),
+                     np.array([0.1 * REST_DIRECTIONS.get(name, np.zeros(3)) for name in skeleton.names]),
+                     np.stack([np.diag([0.02, 0.02, 0.01])] * n), {"ankle_left": sole, "ankle_right": sole},
+                     total_mass=2.5 * n, height=1.7, subject="s1")
+    summaries, rejected = process_shard(manifest, corpus, {"s1": body}, DynamicsSettings.from_config({}, threads=2),
+                                        str(tmp_path / "samples.parquet"), store, strict=True)
+    import pandas as pd
+
+    samples = pd.read_parquet(tmp_path / "samples.parquet")
+    assert len(summaries) == 1 and set(samples["joint"]) == set(skeleton.names[1:])
+    coords, _, _ = jc.joint_coordinate_table(samples, qp_status_used=["ok", "no_contact", "infeasible"])
+    knee = coords[(coords["model_joint"] == "knee") & (coords["side"] == "left")]["angle"]
+    # The written knee flexes 0.1-1.1 rad (canonical_test_motion): the anatomical angle agrees.
+    assert 0.05 < knee.min() < 0.2 and 1.0 < knee.max() < 1.15
