@@ -1,6 +1,6 @@
 """Physics figures of the dynamics stage on the real CMU walk (prints, never asserts).
 
-Needs ``../shared/mocap/cmu/02_01.bvh`` and ``../shared/reference/anderson2007_table3.csv``
+Needs ``../shared/mocap/cmu/02_01.bvh``; Anderson 2007 is the shipped ``package.anderson2007``
 (test material beside the repository). Prints the knee flexion range, peak joint torques in
 N·m/kg, the largest share of Anderson et al. 2007's maximal voluntary knee extension torque that
 the walk demands, the mean vertical ground force over body weight and the root residual.
@@ -10,16 +10,13 @@ Run:  python benchmarks/cmu_walk_figures.py
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 
 REPO = Path(__file__).resolve().parents[1]
 SHARED = REPO.parent / "shared"
-sys.path.insert(0, str(REPO / "tests"))
-from test_published_strength import anderson_active_torque
+from torquelimits.package.anderson2007 import hard_limits
 from torquelimits.ingest.corpus import read_clip
 from torquelimits.dynamics.samples import samples_table
 from torquelimits.dynamics.shard import DynamicsSettings, clip_dynamics
@@ -31,14 +28,13 @@ body, _ = build_subject_model("02", p, corpus, {"density": 985.0}, info=SubjectI
 m = read_clip(p, corpus, clip_id="02_01", subject="02")
 r = clip_dynamics(m, body, DynamicsSettings.from_config({}, threads=2))
 s = samples_table(m, r, "cmu").to_pandas()
-row = pd.read_csv(SHARED / 'reference/anderson2007_table3.csv').query("joint=='knee' and direction=='extension' and sex=='male' and age_group=='18-25'").iloc[0]
 for j in ['knee_left', 'knee_right']:
     k = s[(s.joint == j) & (s.qp_status == 'ok')]
     rv = k[['rot_x','rot_y','rot_z']].to_numpy()
     ax = flexion_axis(rv, j)
     a, v, t = anatomical_hinge_coordinates(rv, k[['omega_x','omega_y','omega_z']].to_numpy(), k[['tau_x','tau_y','tau_z']].to_numpy(), j, ax)
     sel = (t < 0) & (-v > -1.3) & (-v < 2.6) & (a > 0) & (a < 1.75)
-    cap = anderson_active_torque(row, a[sel], -v[sel], body.total_mass, body.height)
+    cap = -hard_limits("knee", a[sel], v[sel], body.total_mass, body.height, "male")[0]  # extension capacity
     print(j, 'flexion range deg', np.degrees([a.min(), a.max()]).round(1), 'peak ext torque N·m/kg', round((-t).max()/body.total_mass, 2), 'peak flex', round(t.max()/body.total_mass,2), 'max demand/MVT', round(float(np.max(-t[sel]/cap)), 2))
 for j in ['hip_left','knee_left','ankle_left','hip_right','knee_right','ankle_right']:
     k = s[(s.joint == j) & (s.qp_status == 'ok')]
