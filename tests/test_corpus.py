@@ -193,3 +193,21 @@ def test_recreated_listing_file_keeps_the_time_of_what_was_built_from_it(corpus,
     paths["shards"][0].unlink()
     assert write_stamps(corpus, results) == [paths["shards"][0]]
     assert paths["shards"][0].stat().st_mtime_ns == 10**18  # not newer than the store built from it
+
+
+def test_atomic_writes_leave_old_file_or_new_file_and_clean_leftovers(tmp_path):
+    from torquelimits.core.atomic import atomic_path, write_text
+
+    target = tmp_path / "out.txt"
+    write_text(target, "old")
+    with pytest.raises(KeyboardInterrupt):
+        with atomic_path(target) as tmp:
+            tmp.write_text("half")
+            raise KeyboardInterrupt  # a kill
+    assert target.read_text() == "old" and [p.name for p in tmp_path.iterdir()] == ["out.txt"]
+    (tmp_path / ".out.txt.abc123.partial").write_text("left by a SIGKILL")
+    write_text(target, "new")
+    assert target.read_text() == "new" and [p.name for p in tmp_path.iterdir()] == ["out.txt"]
+    umask = os.umask(0)
+    os.umask(umask)
+    assert target.stat().st_mode & 0o777 == 0o666 & ~umask  # not mkstemp's 0600

@@ -8,8 +8,10 @@ and starts with ``.`` and ends with ``.partial`` so that a leftover is easy to r
 
 from __future__ import annotations
 
+import glob
 import json
 import os
+import shutil
 import tempfile
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -18,6 +20,20 @@ from typing import Any
 
 #: Suffix of temporary files; a leftover one is from a killed job and safe to delete.
 PARTIAL_SUFFIX = ".partial"
+
+
+def remove_partials(path: str | Path) -> None:
+    """Remove the temporary files or folders that a killed writer of ``path`` left behind.
+
+    Only one job writes a given output at a time (Snakemake sees to it), so any partial of
+    ``path`` that exists when a new write starts is a leftover.
+    """
+    path = Path(path)
+    for leftover in path.parent.glob(f".{glob.escape(path.name)}.*{PARTIAL_SUFFIX}"):
+        if leftover.is_dir() and not leftover.is_symlink():
+            shutil.rmtree(leftover, ignore_errors=True)
+        else:
+            leftover.unlink(missing_ok=True)
 
 
 @contextmanager
@@ -35,6 +51,7 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
+    remove_partials(path)
     handle, name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=PARTIAL_SUFFIX, dir=path.parent)
     os.close(handle)
     tmp = Path(name)
@@ -76,10 +93,10 @@ def atomic_directory(path: str | Path) -> Iterator[Path]:
     ``path`` must not exist (Snakemake removes a rule's outputs before running it); on an
     exception the temporary folder is removed.
     """
-    import shutil
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
+    remove_partials(path)
     tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=PARTIAL_SUFFIX, dir=path.parent))
     try:
         yield tmp

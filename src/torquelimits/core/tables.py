@@ -21,12 +21,13 @@ schema                    file (below ``results/<corpus>/``)  written by -> read
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
+
+from torquelimits.core.atomic import atomic_path
 
 
 class TableSchemaError(ValueError):
@@ -124,12 +125,8 @@ def write_table(table: pa.Table | pd.DataFrame, schema: pa.Schema, path: str | P
     """Write a table of ``schema`` to Parquet under a temporary name, then rename it into place."""
     path = Path(path)
     arrow = conform(table, schema, str(path))
-    temporary = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    try:
+    with atomic_path(path) as temporary:
         pq.write_table(arrow, temporary)
-        os.replace(temporary, path)
-    finally:
-        temporary.unlink(missing_ok=True)
 
 
 def check_columns(columns: list[str] | tuple[str, ...] | pd.Index, required: tuple[str, ...], name: str) -> None:
