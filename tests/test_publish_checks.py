@@ -114,3 +114,24 @@ def test_package_bytes_do_not_depend_on_the_time(tmp_path, monkeypatch):
     publish("models")
     manifest = json.loads((tmp_path / "c" / "models" / "p" / "1.0.0" / "manifest.json").read_text())
     assert manifest["created_at"] == "2023-11-14T22:13:20+00:00"
+
+
+def test_git_state_is_read_from_the_given_checkout(tmp_path):
+    """The workflow passes the folder of its Snakefile, not where torquelimits is installed."""
+    import subprocess
+
+    from torquelimits.package.provenance import git_state
+
+    def git(*args: str) -> str:
+        return subprocess.run(["git", "-C", str(tmp_path), *args], capture_output=True, text=True,
+                              check=True).stdout.strip()
+
+    git("init", "-q")
+    (tmp_path / "Snakefile").write_text("# a workflow\n")
+    git("add", "Snakefile")
+    git("-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "first")
+    state = git_state(tmp_path)
+    assert state == {"commit": git("rev-parse", "HEAD"), "dirty": False,
+                     "commit_time": git("log", "-1", "--format=%cI")}
+    (tmp_path / "Snakefile").write_text("# edited\n")
+    assert git_state(tmp_path)["dirty"] is True

@@ -23,7 +23,7 @@ rotations      large_list<float64>     (T, J, 4) local quaternions (x, y, z, w),
 meta           string                  the reader's extra values as JSON (AMASS betas, ...)
 ============== ======================= ============================================
 
-Values are the reader's float64 numbers unchanged, so a motion from the store equals the
+Buffers are zstd-compressed. Values are the reader's float64 numbers unchanged, so a motion from the store equals the
 motion the reader returned (``docs/conventions.md`` for the frames and units).
 """
 
@@ -40,7 +40,9 @@ import pyarrow as pa
 from torquelimits.core.atomic import atomic_path
 from torquelimits.core.motion import Motion, Skeleton
 
-STORE_FORMAT = "1"
+#: Buffer compression: zstd keeps the store about as small as the BVH text it replaces, and a
+#: clip still reads back in ~2 µs per frame (``benchmarks/bench_motion_store.py``).
+COMPRESSION = "zstd"
 STORE_SCHEMA = pa.schema([
     ("clip_id", pa.string()), ("subject", pa.string()), ("source", pa.string()), ("sha256", pa.string()),
     ("frame_rate", pa.float64()), ("n_frames", pa.int64()),
@@ -104,7 +106,7 @@ class MotionStoreWriter:
         self._atomic = atomic_path(self.path)
         self._tmp = self._atomic.__enter__()
         self._sink = pa.OSFile(str(self._tmp), "wb")
-        self._writer = pa.ipc.new_file(self._sink, STORE_SCHEMA)
+        self._writer = pa.ipc.new_file(self._sink, STORE_SCHEMA, options=pa.ipc.IpcWriteOptions(compression=COMPRESSION))
         return self
 
     def write(self, motion: Motion, sha256: str) -> None:
@@ -124,7 +126,7 @@ class MotionStoreWriter:
 
 
 class MotionStore:
-    """Read a shard's motion store (memory-mapped; a clip is decoded only when asked for).
+    """Read a shard's motion store (memory-mapped; a clip is decompressed only when asked for).
 
     Parameters
     ----------
