@@ -21,8 +21,8 @@ import pyarrow.parquet as pq
 
 from torquelimits.core.tables import CLIP_SUMMARY, REJECTED_CLIPS, SAMPLES, conform
 from torquelimits.body.segments import BodyModel
-from torquelimits.dynamics.shard import (DynamicsSettings, clip_contacts, clip_dynamics, process_shard,
-                                           samples_table, solve_dynamics)
+from torquelimits.dynamics.samples import samples_table
+from torquelimits.dynamics.shard import DynamicsSettings, clip_contacts, clip_dynamics, process_shard, solve_dynamics
 from torquelimits.core.motion import Motion, MotionError, Skeleton, forward_kinematics
 
 G = 9.81

@@ -30,19 +30,22 @@ from torquelimits.body.segments import BodyModel
 from torquelimits.core.atomic import atomic_path
 from torquelimits.core.config import config_section
 from torquelimits.core.motion import Motion, MotionError, forward_kinematics
-from torquelimits.core.rotations import quaternion_log
-from torquelimits.core.tables import CLIP_SUMMARY, REJECTED_CLIPS, SAMPLES, SAMPLES_STRING_COLUMNS, conform
-from torquelimits.dynamics.contacts import GroundPlane, detect_contacts, estimate_ground
-from torquelimits.dynamics.kinematics import Kinematics, joint_kinematics
-from torquelimits.dynamics.qp import (QP_STATUSES, STATUS_FAILED, STATUS_INFEASIBLE, STATUS_NO_CONTACT,
+from torquelimits.core.tables import CLIP_SUMMARY, REJECTED_CLIPS, SAMPLES, SAMPLES_STRING_COLUMNS
+from torquelimits.dynamics.contacts import GroundPlane, detect_contacts, estimate_ground, hysteresis
+from torquelimits.dynamics.kinematics import Kinematics, KinematicsError, joint_kinematics
+from torquelimits.dynamics.qp import (STATUS_FAILED, STATUS_INFEASIBLE, STATUS_NO_CONTACT,
                                        solve_contact_forces)
+from torquelimits.dynamics.qp.effort import effort_jacobian, effort_joints
 from torquelimits.ingest.motion_store import MotionStore
 from torquelimits.dynamics.rnea import external_generalized_forces, rnea
+from torquelimits.dynamics.samples import ClipDynamics, clip_summary, samples_table
 
 #: Frames of one subject that RNEA and the QP take at once: large enough that per-call
-#: overheads vanish (720-frame clips one by one ran the stage at 60 % of the speed of
-#: 2880-frame clips), small enough to bound memory (benchmarks/bench_dynamics.py prints it).
+#: overheads vanish, small enough to bound memory (docs/decisions.md, "Dynamics: shard driver").
 BATCH_FRAMES = 16384
+#: Double-support splits (config ``qp.split``): the paper's minimum-norm problem, or the
+#: minimum-effort one (root residual first, then the joint torques; docs/decisions.md).
+SPLITS = ("min_norm", "min_effort")
 #: Feet the stage requires: a clip whose skeleton has none of them cannot stand on the ground.
 FOOT_SEGMENTS = ("LeftFoot", "RightFoot", "LeftToeBase", "RightToeBase")
 
@@ -61,6 +64,8 @@ class DynamicsSettings:
     height_tol: float
     speed_tol: float
     ground_percentile: float
+    release_height_tol: float
+    release_speed_tol: float
     mu: float
     sides: int
     eps: float
@@ -69,8 +74,16 @@ class DynamicsSettings:
     batch: int
     force_tol: float
     infeasible_rtol: float
+    split: str
+    effort_weight: float
     #: Threads of the mapped QP evaluation: a job resource (Snakemake ``threads``), not config.
     threads: int = 1
+
+    def __post_init__(self) -> None:
+        if self.split not in SPLITS:
+            raise ValueError(f"qp.split must be one of {SPLITS}, got {self.split!r}")
+        if not (np.isfinite(self.effort_weight) and self.effort_weight > 0.0):
+            raise ValueError(f"qp.effort_weight must be finite and > 0, got {self.effort_weight}")
 
     @classmethod
     def from_config(cls, config: Mapping[str, Any] | None = None, threads: int = 1) -> "DynamicsSettings":
@@ -83,34 +96,6 @@ class DynamicsSettings:
         sections = {name: config_section(name, config[name] if name in config else None)
                     for name in ("dynamics", "contacts", "qp")}
         return cls(**sections["dynamics"], **sections["contacts"], **sections["qp"], threads=threads)
-
-
-@dataclass(frozen=True)
-class ClipDynamics:
-    """Everything the stage computes for one clip (T frames, J joints, C contact points).
-
-    Attributes
-    ----------
-    kinematics : Kinematics (filtered)
-    contact_points : (T, C, 3) m, world positions of the candidate points
-    contact_segments : (C,) int, segment index of each candidate point
-    active : (T, C) bool, contact flags
-    ground : GroundPlane, the clip's ground (m)
-    forces : (T, C, 3) N, ground reaction force at each point (world axes)
-    status : (T,) str, QP status per frame
-    root_residual : (T, 6) N and N·m, root wrench left unexplained (force, moment)
-    joint_torques : (T, J, 3) N·m, torque the parent exerts on segment j, segment frame j
-    """
-
-    kinematics: Kinematics
-    contact_points: np.ndarray
-    contact_segments: np.ndarray
-    active: np.ndarray
-    ground: GroundPlane
-    forces: np.ndarray
-    status: np.ndarray
-    root_residual: np.ndarray
-    joint_torques: np.ndarray
 
 
 @contextmanager
@@ -170,7 +155,7 @@ def clip_contacts(motion: Motion, body: BodyModel, settings: DynamicsSettings,
         try:
             kin = joint_kinematics(motion.root_position, motion.rotations, motion.frame_rate, settings.cutoff_hz,
                                    settings.filter_order)
-        except ValueError as exc:
+        except KinematicsError as exc:  # the clip's data (too short, NaN, not unit quaternions)
             raise MotionError(f"{where}: {exc}") from None
     with _timed(timings, "contacts"):
         segments, local_points = contact_candidates(body, skeleton.names)
@@ -178,7 +163,9 @@ def clip_contacts(motion: Motion, body: BodyModel, settings: DynamicsSettings,
         points = positions[:, segments] + np.einsum("tcab,cb->tca", orientations[:, segments], local_points)
         velocity = np.gradient(points, 1.0 / motion.frame_rate, axis=0)
         ground = estimate_ground(points, velocity, settings.speed_tol, settings.ground_percentile)
-        active = detect_contacts(points, velocity, ground, settings.height_tol, settings.speed_tol)
+        active = hysteresis(
+            detect_contacts(points, velocity, ground, settings.height_tol, settings.speed_tol),
+            detect_contacts(points, velocity, ground, settings.release_height_tol, settings.release_speed_tol))
     return ClipContacts(motion, kin, points, segments, active, ground)
 
 
@@ -197,8 +184,7 @@ def solve_dynamics(clips: list[ClipContacts], body: BodyModel, settings: Dynamic
     """Contact forces and joint torques of clips of one subject, all frames in one pass.
 
     RNEA, the QP and the torques are frame by frame, so the clips' frames are stacked and
-    processed together: per-call overheads (31 bodies, a few contact counts) are paid once per
-    batch rather than once per clip, which matters for corpora of short clips.
+    processed together (per-call overheads are paid once per batch, not once per clip).
     """
     skeleton = clips[0].motion.skeleton
     kin = _concatenate([c.kinematics for c in clips])
@@ -209,11 +195,19 @@ def solve_dynamics(clips: list[ClipContacts], body: BodyModel, settings: Dynamic
         model = (skeleton.parents, skeleton.offsets, body.mass, body.com, body.inertia)
         free = rnea(*model, kin, gravity=(0.0, 0.0, -settings.gravity))
     with _timed(timings, "qp"):
+        effort = {}
+        if settings.split == "min_effort":
+            joints = effort_joints(skeleton.parents, skeleton.offsets, segments[active.any(axis=0)])
+            positions, orientations = forward_kinematics(skeleton, kin.root_position, kin.rotations)
+            scale = np.sqrt(settings.effort_weight)
+            effort = dict(effort_jacobian=scale * effort_jacobian(positions, orientations, skeleton.parents, joints,
+                                                                  points, segments),
+                          effort_torques=scale * free.joint_torques[:, joints].reshape(kin.n_frames, -1))
         solution = solve_contact_forces(free.root_wrench, points, kin.root_position, active, mu=settings.mu,
                                         sides=settings.sides, eps=settings.eps, solver=settings.solver,
                                         solver_options=settings.solver_options, batch=settings.batch,
                                         threads=settings.threads, force_tol=settings.force_tol,
-                                        infeasible_rtol=settings.infeasible_rtol)
+                                        infeasible_rtol=settings.infeasible_rtol, **effort)
     with _timed(timings, "rnea"):
         forces = np.where(np.isfinite(solution.forces), solution.forces, 0.0)
         # RNEA is linear in external forces: Q = (M q̈ + C) − Jᵀ f without a second full pass,
@@ -239,7 +233,8 @@ def solve_dynamics(clips: list[ClipContacts], body: BodyModel, settings: Dynamic
         frames = slice(start, start + clip.kinematics.n_frames)
         start = frames.stop
         results.append(ClipDynamics(clip.kinematics, clip.contact_points, segments, clip.active, clip.ground,
-                                    solution.forces[frames], status[frames], residual[frames], torques[frames]))
+                                    solution.forces[frames], status[frames], residual[frames], torques[frames],
+                                    free.root_wrench[frames]))
     return results
 
 
@@ -261,74 +256,6 @@ def clip_dynamics(motion: Motion, body: BodyModel, settings: DynamicsSettings,
         See :func:`clip_contacts`.
     """
     return solve_dynamics([clip_contacts(motion, body, settings, timings)], body, settings, timings)[0]
-
-
-def samples_table(motion: Motion, result: ClipDynamics, corpus: str) -> pa.Table:
-    """The per-(frame, joint) samples of one clip (:data:`torquelimits.core.tables.SAMPLES`).
-
-    Frames whose QP failed are left out (their torques are not numbers); the clip summary
-    counts them. Built directly as an Arrow table: the string columns repeat a handful of
-    values, which Arrow builds from dictionary indices far faster than pandas from objects.
-    """
-    kin = result.kinematics
-    n_joints = motion.skeleton.n_joints
-    keep = np.flatnonzero(result.status != STATUS_FAILED)
-    joints = np.arange(1, n_joints)
-    n_rows = len(keep) * len(joints)
-    frame = np.repeat(keep, len(joints))
-    rotvec = quaternion_log(kin.rotations[keep][:, joints].reshape(-1, 4))
-    omega = kin.angular_velocity[keep][:, joints].reshape(-1, 3)
-    tau = result.joint_torques[keep][:, joints].reshape(-1, 3)
-    grf = np.nansum(np.where(result.active[..., None], result.forces, 0.0), axis=1)  # (T, 3)
-    residual = result.root_residual
-    status_values, status_index = np.unique(result.status[keep].astype(str), return_inverse=True)
-
-    def strings(dictionary, indices) -> pa.Array:
-        return pa.DictionaryArray.from_arrays(pa.array(indices, pa.int32()), pa.array(dictionary)).cast(pa.string())
-
-    def per_frame(values: np.ndarray) -> np.ndarray:
-        return np.repeat(values[keep], len(joints))
-
-    columns = {
-        "corpus": strings([corpus], np.zeros(n_rows, np.int32)),
-        "clip": strings([motion.clip_id], np.zeros(n_rows, np.int32)),
-        "subject": strings([motion.subject], np.zeros(n_rows, np.int32)),
-        "frame": frame.astype(np.int32), "time": frame / motion.frame_rate,
-        "joint": strings(list(motion.skeleton.names), np.tile(joints, len(keep)).astype(np.int32)),
-        **{f"{name}_{axis}": values[:, a] for name, values in (("rot", rotvec), ("omega", omega), ("tau", tau))
-           for a, axis in enumerate("xyz")},
-        "n_contacts": per_frame(result.active.sum(axis=1).astype(np.int16)),
-        "grf_x": per_frame(grf[:, 0]), "grf_y": per_frame(grf[:, 1]), "grf_z": per_frame(grf[:, 2]),
-        "residual_force": per_frame(np.linalg.norm(residual[:, :3], axis=1)),
-        "residual_moment": per_frame(np.linalg.norm(residual[:, 3:], axis=1)),
-        "qp_status": strings(list(status_values), np.repeat(status_index.astype(np.int32), len(joints))),
-    }
-    return conform(pa.table(columns), SAMPLES, f"samples of {motion.clip_id}")
-
-
-def clip_summary(motion: Motion, body: BodyModel, result: ClipDynamics, corpus: str,
-                 gravity: float) -> dict[str, Any]:
-    """One row of the per-clip summary (:data:`torquelimits.core.tables.CLIP_SUMMARY`).
-
-    ``gravity`` (m/s²) is the one the dynamics used (``DynamicsSettings.gravity``).
-    """
-    weight = body.total_mass * gravity
-    residual = np.linalg.norm(result.root_residual[:, :3], axis=1)
-    finite = residual[np.isfinite(residual)]
-    status = result.status
-    grf_z = np.nansum(np.where(result.active, result.forces[..., 2], 0.0), axis=1)
-    return {
-        "corpus": corpus, "clip": motion.clip_id, "subject": motion.subject, "frames": motion.n_frames,
-        "body_mass_kg": body.total_mass,
-        "residual_force_median_pct_bw": float(np.median(finite) / weight * 100) if len(finite) else np.nan,
-        "residual_force_p95_pct_bw": float(np.percentile(finite, 95) / weight * 100) if len(finite) else np.nan,
-        "contact_fraction": float(np.mean(result.active.any(axis=1))),
-        "mean_grf_z_pct_bw": float(np.mean(grf_z) / weight * 100),
-        "ground_height_m": result.ground.height,
-        "ground_tilt_deg": float(np.degrees(np.arctan(np.hypot(*result.ground.slope)))),
-        **{f"frames_{s}": int(np.sum(status == s)) for s in QP_STATUSES},
-    }
-
 
 
 def process_shard(manifest: pd.DataFrame, corpus: dict[str, Any], bodies: dict[str, BodyModel],
@@ -384,8 +311,7 @@ def process_shard(manifest: pd.DataFrame, corpus: dict[str, Any], bodies: dict[s
                 table = samples_table(motion, result, corpus["name"])
             with _timed(timings, "write"):
                 if writer is None:
-                    # Dictionary pages for the repeated strings only: trying them on the float
-                    # columns costs 40 % of the write time and saves nothing.
+                    # Dictionary pages for the repeated strings only (docs/decisions.md).
                     writer = pq.ParquetWriter(tmp, SAMPLES, use_dictionary=list(SAMPLES_STRING_COLUMNS))
                 writer.write_table(table)
             summaries.append(clip_summary(motion, body, result, corpus["name"], settings.gravity))
@@ -406,7 +332,7 @@ def process_shard(manifest: pd.DataFrame, corpus: dict[str, Any], bodies: dict[s
                 if row.subject not in bodies:
                     raise MotionError(f"{row.path}: no body model for subject {row.subject!r}")
                 pending.append(clip_contacts(motion, bodies[row.subject], settings, timings))
-            except (MotionError, ValueError) as exc:
+            except (MotionError, OSError) as exc:  # a bad or unreadable clip; anything else is a bug
                 reject(row.clip_id, row.path, exc)
         flush()
 

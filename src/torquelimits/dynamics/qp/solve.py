@@ -57,7 +57,8 @@ class ContactSolution:
         ``W - G lam`` (N, N·m): the part of the root wrench the contacts do not supply; equal
         to ``W`` without contact, NaN for failed frames.
     objective : ndarray, shape (T,)
-        ``||W - G lam||^2 + eps ||lam||^2`` at the returned coefficients; NaN when failed.
+        ``||W - G lam||^2 + eps ||lam||^2`` (plus the effort rows, if any) at the returned
+        coefficients; NaN when failed.
     force_error_bound : ndarray, shape (T,)
         Certified upper bound (N) on the 2-norm of the error of the frame's stacked contact
         forces with respect to the exact QP optimum; 0 without contact.
@@ -88,15 +89,16 @@ def solve_group(
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     """Solve all frames sharing one active-contact count; returns lam, lam_a, lam_x.
 
-    ``jacobian`` is the full (T, 6, K n) contact Jacobian and the outputs are always those
+    ``jacobian`` is the full (T, R, K n) contact Jacobian (R = 6 root rows, plus the weighted
+    joint-torque rows of the effort split), ``wrench`` (T, R), and the outputs are always those
     of the original problem (shapes (T, K n), (T, n), (T, K n)), whichever formulation is
     solved.
     """
     formulation = resolve_formulation(formulation, basis)
-    n_frames, _, n_vars = jacobian.shape
+    n_frames, n_rows_w, n_vars = jacobian.shape
     if formulation == "reduced":
-        solved_jacobian = jacobian.reshape(n_frames, 6, n_contacts, 5)[..., :3].reshape(
-            n_frames, 6, 3 * n_contacts
+        solved_jacobian = jacobian.reshape(n_frames, n_rows_w, n_contacts, 5)[..., :3].reshape(
+            n_frames, n_rows_w, 3 * n_contacts
         )
         n_solved, n_rows = 3 * n_contacts, 4 * n_contacts
     else:
@@ -104,7 +106,7 @@ def solve_group(
     # Small groups use a smaller power-of-two map so that padding stays below 2x.
     group_batch = int(min(batch, 1 << max(0, int(np.ceil(np.log2(max(n_frames, 1)))))))
     function = mapped_qp_function(
-        n_contacts, basis, eps, solver, solver_options, group_batch, threads, formulation
+        n_contacts, basis, eps, solver, solver_options, group_batch, threads, formulation, n_rows_w
     )
     lam = np.empty((n_frames, n_solved))
     lam_a = np.empty((n_frames, n_rows))
@@ -115,8 +117,8 @@ def solve_group(
     # reads raw column-major memory: G (6, batch V) column-major is the C-order array
     # (batch, V, 6), W (6, batch) is (batch, 6), and each output (R, batch) is (batch, R).
     # Padding frames (G = 0, W = 0) have the trivial solution lam = 0.
-    block_g = np.zeros((group_batch, n_solved, 6))
-    block_w = np.zeros((group_batch, 6))
+    block_g = np.zeros((group_batch, n_solved, n_rows_w))
+    block_w = np.zeros((group_batch, n_rows_w))
     outputs = (
         np.empty((group_batch, n_solved)),
         np.empty((group_batch, n_rows)),
@@ -202,8 +204,17 @@ def solve_contact_forces(
     force_tol: float = _QP["force_tol"],
     infeasible_rtol: float = _QP["infeasible_rtol"],
     formulation: str = "auto",
+    effort_jacobian: NDArray[np.float64] | None = None,
+    effort_torques: NDArray[np.float64] | None = None,
 ) -> ContactSolution:
     """Friction-pyramid contact forces that best supply each frame's root wrench.
+
+    Without ``effort_jacobian`` this is the paper's problem, ``min ||W - G lam||^2 +
+    eps ||lam||^2`` (the minimum-norm split). With it, the weighted joint torques that the
+    forces leave, ``tau = tau0 - E f``, join the objective: ``min ||W - G lam||^2 +
+    ||tau0 - E B lam||^2 + eps ||lam||^2`` (the minimum-effort split; the weights are folded
+    into ``E`` and ``tau0`` by the caller). It is the same least-squares form with more rows, so
+    the solver, the reduced formulation and the certificate are unchanged.
 
     Frames are grouped by their number of active contacts n; each group is solved by one
     mapped CasADi QP Function (docs/decisions.md), then certified frame by frame. With
@@ -222,32 +233,33 @@ def solve_contact_forces(
         World position (m) of the root joint origin.
     active : ndarray of bool, shape (T, C)
         Contact flags (e.g. :func:`contacts.detect_contacts`).
-    mu : float, default 1.0
+    mu : float, default config ``contacts.mu``
         Friction coefficient.
-    sides : int, default 4
+    sides : int, default config ``contacts.sides``
         Pyramid sides.
-    eps : float, default 1e-4
+    eps : float, default config ``qp.eps``
         Regularisation weight (docs/decisions.md), > 0.
-    solver : str, default 'daqp'
+    solver : str, default config ``qp.solver``
         CasADi conic plugin.
     solver_options : mapping or None
         ``ca.conic`` options; None uses :data:`DEFAULT_SOLVER_OPTIONS` for the solver.
         ``error_on_fail`` is always set to False (failures are caught by the certificate).
-    batch : int, default 1024
+    batch : int, default config ``qp.batch``
         Frames per mapped call (upper bound; small groups use a smaller map).
     threads : int, default 2
         Threads of the mapped evaluation.
-    force_tol : float, default 0.1
-        Largest certified force error bound (N) accepted as solved: about 1e-4 of a body
-        weight, negligible against mocap force errors, yet it rejects the 1-400 N errors that
-        loosely converged solvers (OSQP at its defaults) return while reporting success. The
-        bound comes from a duality gap, which rounding alone keeps near 1e-13 ||W||^2: on the
-        demo squat (8 contacts, 785 N) daqp's exact solutions got bounds of 0.01-0.025 N, so
-        the first default of 0.01 N rejected correct frames.
-    infeasible_rtol : float, default 0.1
+    force_tol : float, default config ``qp.force_tol``
+        Largest certified force error bound (N) accepted as solved (why 0.1 N:
+        ``docs/decisions.md``).
+    infeasible_rtol : float, default config ``qp.infeasible_rtol``
         Relative unexplained wrench above which a solved frame is ``'infeasible'``.
     formulation : {'auto', 'general', 'reduced'}, default 'auto'
         QP solved: 'auto' is 'reduced' for 4-sided pyramids; both have the same solution.
+    effort_jacobian : ndarray, shape (T, m, C, 3), optional
+        Weighted joint torques (N·m per N) that a unit world force at each candidate point
+        supplies to m joint-torque components (``J^T`` restricted to the effort joints).
+    effort_torques : ndarray, shape (T, m), optional
+        The same weighted components of the joint torques without contact forces (N·m).
 
     Returns
     -------
@@ -271,6 +283,19 @@ def solve_contact_forces(
         raise ContactQPError(
             f"force_tol must be > 0 and infeasible_rtol >= 0, got {force_tol}, {infeasible_rtol}"
         )
+    if (effort_jacobian is None) != (effort_torques is None):
+        raise ContactQPError("effort_jacobian and effort_torques go together")
+    if effort_jacobian is not None:
+        effort_jacobian = np.asarray(effort_jacobian, dtype=np.float64)
+        effort_torques = np.asarray(effort_torques, dtype=np.float64)
+        n_effort = effort_torques.shape[-1] if effort_torques.ndim == 2 else -1
+        if (effort_torques.shape != (wrench.shape[0], n_effort)
+                or effort_jacobian.shape != (wrench.shape[0], n_effort) + points.shape[1:]):
+            raise ContactQPError(f"effort_jacobian {effort_jacobian.shape} and effort_torques "
+                                 f"{effort_torques.shape} must be (T, m, C, 3) and (T, m), "
+                                 f"T, C = {wrench.shape[0]}, {points.shape[1]}")
+        if not (np.isfinite(effort_jacobian).all() and np.isfinite(effort_torques).all()):
+            raise ContactQPError("effort_jacobian and effort_torques must be finite")
     basis = pyramid_basis(mu, sides)
     # Validate even if no frame has contact.
     resolve_solver_options(solver, solver_options)
@@ -295,11 +320,20 @@ def solve_contact_forces(
         jacobian = contact_jacobian(
             points[frames[:, None], contact_index], root[frames], basis
         )
+        target = wrench[frames]
+        if effort_jacobian is not None:
+            # Rows of the joint torques: E (m, 3) per active contact, times its pyramid basis.
+            effort = effort_jacobian[frames[:, None], :, contact_index]  # (F, n, m, 3)
+            effort_rows = np.einsum("fcmi,ik->fmck", effort, basis.directions)
+            jacobian = np.concatenate(
+                [jacobian, effort_rows.reshape(frames.size, effort.shape[2], -1)], axis=1)
+            target = np.concatenate([target, effort_torques[frames]], axis=1)
         raw_lam, lam_a, lam_x = solve_group(
-            jacobian, wrench[frames], int(n_contacts), basis, eps, solver,
+            jacobian, target, int(n_contacts), basis, eps, solver,
             solver_options, int(batch), int(threads), formulation,
         )
-        cert = certify_solution(jacobian, wrench[frames], raw_lam, lam_a, lam_x, basis, eps)
+        cert = certify_solution(jacobian, target, raw_lam, lam_a, lam_x, basis, eps)
+        cert["residual"] = cert["residual"][:, :6]  # the root wrench's part
         objective_floor = cert["unconstrained_objective"] * (1.0 - 1e-9) - 1e-12
         solved = (
             np.isfinite(cert["force_error_bound"])
