@@ -154,7 +154,7 @@ def test_edits_rerun_only_the_shards_that_hold_them(setup):
     values[3] = f"{float(values[3]) + 0.5:.6f}"
     (corpus / "more" / "takes" / "demo1_walk2.bvh").write_text("\n".join(lines[:-1] + [" ".join(values)]) + "\n")
     new_shard = clip_shard("more/takes/demo1_walk2", 2)
-    aggregation = ["clip_summary", "limits", "manifest"]
+    aggregation = ["clip_summary", "limits", "manifest", "report_figures"]
     assert jobs(reference) == sorted([f"ingest:{new_shard}", f"dynamics:{new_shard}", *aggregation])
     squat = corpus / "demo1_squat.bvh"
     squat.write_text(squat.read_text().replace("\n0", "\n1", 1))
