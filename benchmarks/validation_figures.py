@@ -4,7 +4,7 @@ Per clip: frames, share ``infeasible``, mean vertical ground force / body weight
 force (% BW) and moment (N·m), median and 95th percentile over frames with contact, share of
 contact frames whose balancing centre of pressure lies inside the support polygon, and peak
 sagittal hip, knee and ankle torques (N·m/kg, both sides, the segment-frame x component: the
-mediolateral axis of the CMU layout) in single and double support. On the OpenSim walk also
+mediolateral axis of the canonical segment frames) in single and double support. On the OpenSim walk also
 each foot's vertical force against its plate, contact detection against the plates and the
 correlation of the torques with OpenSim's inverse dynamics.
 
@@ -15,8 +15,7 @@ Motor Control of Human Gait*: normal-cadence ensemble averages); running ~3-4 m/
 hip 1.5-2.6, ankle 2.0-3.8 (Schache et al. 2011, Med Sci Sports Exerc 43:1260; Hamner & Delp
 2013, J Biomech 46:780). These ranges are for the whole stride, so a per-phase peak may be lower.
 
-Clips the pipeline cannot read yet (the Character Creator rig, ASF/AMC) are listed with the
-reason. Run (about a minute; first Anny build per machine ~90 s):
+Clips the pipeline cannot read are listed with the reason. Run (about a minute; first Anny build per machine ~90 s):
 
     PYTHONPATH=src python benchmarks/validation_figures.py [--split min_norm] [key=value ...]
 
@@ -26,6 +25,7 @@ where ``key=value`` overrides a DynamicsSettings field (e.g. ``effort_weight=1e-
 from __future__ import annotations
 
 import argparse
+import re
 import dataclasses
 import sys
 from pathlib import Path
@@ -48,9 +48,9 @@ CLIPS = [
      SubjectInfo(height=1.75, gender=0.0), "walk"),
     ("cmu/01_01 hops", "cmu/01_01.bvh", {"format": "bvh", "length_unit": CMU_UNIT, "up_axis": "y"},
      SubjectInfo(), "jump"),
-    ("cmu-cc-rig/02_03 run", "cmu-cc-rig/02_03.bvh", {"format": "bvh", "length_unit": 0.01, "up_axis": "z"},
+    ("cmu-cc-rig/02_03 run", "cmu-cc-rig/02_03.bvh", {"format": "bvh", "length_unit": 0.01, "up_axis": "auto"},
      SubjectInfo(), "run"),
-    ("cmu-asf/13_39 jump", "cmu-asf/13_39.amc", {"format": "asf", "length_unit": CMU_UNIT}, SubjectInfo(), "jump"),
+    ("cmu-asf/13_39 jump", "cmu-asf/13_39.amc", {"format": "asf", "up_axis": "auto"}, SubjectInfo(), "jump"),
     ("opensim-walk", "opensim-walk/gait2392s01_walk1.bvh",
      {"format": "bvh", "length_unit": 0.056444, "up_axis": "y", "subjects": "opensim-walk/subjects.csv"},
      None, "walk"),
@@ -58,13 +58,13 @@ CLIPS = [
 PUBLISHED = {"walk": {"hip": "0.6-1.2", "knee": "0.4-1.0", "ankle": "1.4-1.8"},
              "run": {"hip": "1.5-2.6", "knee": "2.5-3.4", "ankle": "2.0-3.8"},
              "jump": {"hip": "-", "knee": "-", "ankle": "-"}}
-JOINTS = {"hip": "UpLeg", "knee": "Leg", "ankle": "Foot"}
+JOINTS = {"hip": "hip", "knee": "knee", "ankle": "ankle"}
 
 
 def clip_figures(label: str, relative: str, corpus: dict, info: SubjectInfo | None, settings: DynamicsSettings
                  ) -> tuple[dict, dict | None]:
     path = SHARED / relative
-    corpus = {"name": label, **corpus}
+    corpus = {"name": re.sub(r"[^A-Za-z0-9_-]", "_", label), **corpus}
     stem = path.stem.split("_")[0]
     if info is None:
         info = read_subjects_table(SHARED / corpus.pop("subjects"))[stem]
@@ -86,8 +86,8 @@ def clip_figures(label: str, relative: str, corpus: dict, info: SubjectInfo | No
            "cop_in": np.nanmean(V.cop_inside_support(cop, result.contact_points, result.active))}
     for joint, segment in JOINTS.items():
         for support in ("single", "double"):
-            peaks = [V.peak_abs(result.joint_torques[:, names.index(side + segment), 0], phase == support)
-                     for side in ("Left", "Right")]
+            peaks = [V.peak_abs(result.joint_torques[:, names.index(f"{segment}_{side}"), 0], phase == support)
+                     for side in ("left", "right")]
             row[f"{joint}_{support[0]}s"] = np.nanmax(peaks) / body.total_mass
     kind = CLIPS[[c[0] for c in CLIPS].index(label)][4]
     row.update({f"pub_{j}": PUBLISHED[kind][j] for j in JOINTS})
@@ -95,7 +95,7 @@ def clip_figures(label: str, relative: str, corpus: dict, info: SubjectInfo | No
     if label == "opensim-walk":
         reference = pd.read_parquet(path.parent / "reference.parquet")
         extra = V.opensim_comparison(names, result.joint_torques, result.active, result.forces,
-                                     result.contact_segments, reference)
+                                     result.contact_segments, reference, motion.meta["segment_rotations"])
     return row, extra
 
 

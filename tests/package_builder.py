@@ -10,7 +10,7 @@ import numpy as np
 import pandas as pd
 
 SCRIPT = Path(__file__).resolve().parents[1] / "workflow" / "scripts" / "build_limits.py"
-JOINTS = {"knee": {"kind": "hinge", "sides": {"left": "LeftLeg", "right": "RightLeg"}},
+JOINTS = {"knee": {"kind": "hinge", "sides": {"left": "knee_left", "right": "knee_right"}},
           "hip": {"kind": "ball", "sides": {"left": "LeftUpLeg"}}}
 #: Two subjects of different size: (mass kg, height m) of s01 (clip c1) and s02 (clip c2).
 SUBJECT_SIZES = {"s01": (55.0, 1.60), "s02": (95.0, 1.90)}
@@ -38,7 +38,7 @@ def synthetic_samples(n: int = 4000, two_subjects: bool = False) -> pd.DataFrame
     subject = np.where(first, "s01", "s02") if two_subjects else np.full(n, "s01")
     scale = (np.array([SUBJECT_SIZES[s][0] * SUBJECT_SIZES[s][1] for s in subject]) / (70 * 1.75)
              if two_subjects else 1.0)
-    for joint, axis in (("LeftLeg", [1.0, 0, 0]), ("RightLeg", [-1.0, 0, 0]),
+    for joint, axis in (("knee_left", [1.0, 0, 0]), ("knee_right", [-1.0, 0, 0]),
                         ("LeftUpLeg", [0.0, 0.6, 0.8])):
         axis = np.array(axis)
         flexion = rng.uniform(-0.05, 2.0, n)
@@ -82,7 +82,7 @@ def write_inputs(tmp: Path, samples: pd.DataFrame, with_bodies: bool = False) ->
     if not with_bodies:
         return []
     pd.DataFrame([{"subject": s, "segment": seg, "total_mass": m, "height": h}
-                  for s, (m, h) in SUBJECT_SIZES.items() for seg in ("Hips", "LeftLeg")]).to_parquet(
+                  for s, (m, h) in SUBJECT_SIZES.items() for seg in ("pelvis", "knee_left")]).to_parquet(
         tmp / "segments.parquet", index=False)
     return [str(tmp / "segments.parquet")]
 

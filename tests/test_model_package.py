@@ -149,7 +149,7 @@ def test_pooled_mirrored_sides_give_one_model_per_limit():
     assert [f.filename for f in fitted] == ["knee_pooled_flexion.onnx", "knee_pooled_extension.onnx"]
     assert fitted[0].summary["n_samples"] == 2 * (1500 - 30)
     meta = ln.onnx_metadata(fitted[0].onnx_bytes)
-    assert meta["skeleton_joints"] == "LeftLeg,RightLeg"
+    assert meta["skeleton_joints"] == "knee_left,knee_right"
     assert len(json.loads(meta["hinge_axes_segment_frame"])) == 2
 
 

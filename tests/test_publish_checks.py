@@ -12,7 +12,7 @@ import pytest
 
 from torquelimits.package import publish as mp
 
-JOINTS = {"knee": {"kind": "hinge", "sides": {"left": "LeftLeg"}}}
+JOINTS = {"knee": {"kind": "hinge", "sides": {"left": "knee_left"}}}
 GIT = {"commit": "0" * 40, "dirty": False, "commit_time": "2026-01-02T03:04:05+00:00"}
 
 
@@ -24,7 +24,7 @@ def samples(n: int = 3000) -> pd.DataFrame:
     zero = np.zeros(n)
     return pd.DataFrame({
         "corpus": "c", "clip": "c1", "subject": "s", "frame": np.arange(n, dtype=np.int32), "time": np.arange(n) / 120,
-        "joint": "LeftLeg", "rot_x": flexion, "rot_y": zero, "rot_z": zero, "omega_x": velocity, "omega_y": zero,
+        "joint": "knee_left", "rot_x": flexion, "rot_y": zero, "rot_z": zero, "omega_x": velocity, "omega_y": zero,
         "omega_z": zero, "tau_x": torque, "tau_y": zero, "tau_z": zero, "n_contacts": np.int16(1), "grf_x": 0.0,
         "grf_y": 0.0, "grf_z": 700.0, "residual_force": 0.0, "residual_moment": 0.0, "qp_status": "ok"})
 

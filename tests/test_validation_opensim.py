@@ -41,7 +41,7 @@ def test_opensim_walk_contacts_forces_and_torques_follow_the_measurements(opensi
     motion, body, reference = opensim_walk
     result = clip_dynamics(motion, body, DynamicsSettings.from_config({}))
     figures = V.opensim_comparison(motion.skeleton.names, result.joint_torques, result.active, result.forces,
-                                   result.contact_segments, reference)
+                                   result.contact_segments, reference, motion.meta["segment_rotations"])
     for side in ("left", "right"):
         assert figures[f"contact_hit_{side}"] >= 0.95, figures
         assert figures[f"false_contact_{side}"] <= 0.02, figures
@@ -52,7 +52,7 @@ def test_opensim_walk_contacts_forces_and_torques_follow_the_measurements(opensi
     # The paper's minimum-norm split on the same walk: knee torques barely follow OpenSim's.
     paper = clip_dynamics(motion, body, DynamicsSettings.from_config({"qp": {"split": "min_norm"}}))
     knee = V.opensim_comparison(motion.skeleton.names, paper.joint_torques, paper.active, paper.forces,
-                                paper.contact_segments, reference)["corr_knee_angle_left"]
+                                paper.contact_segments, reference, motion.meta["segment_rotations"])["corr_knee_angle_left"]
     assert knee < figures["corr_knee_angle_left"] - 0.2
 
 
@@ -65,6 +65,6 @@ def test_cmu_walk_ground_force_is_body_weight_and_double_support_hips_are_in_ran
     assert abs(vertical.mean() / weight - 1.0) < 0.05
     double = V.support_phase(result.active, sides) == "double"
     assert double.sum() > 20
-    for hip in ("LeftUpLeg", "RightUpLeg"):
+    for hip in ("hip_left", "hip_right"):
         peak = V.peak_abs(result.joint_torques[:, names.index(hip), 0], double) / body.total_mass
         assert 0.3 < peak <= 1.2, (hip, peak)

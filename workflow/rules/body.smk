@@ -17,9 +17,11 @@ rule body_model:
             category="2 Body models",
         ),
         record=f"{RESULTS}/{{corpus}}/body/clips.json",
+        rejected=f"{RESULTS}/{{corpus}}/body/rejected_clips.parquet",
     params:
         corpus=lambda w: CORPORA[w.corpus],
         body=config["body"],
+        strict=config["strict"],
     conda:
         "../../environment.yml"
     log:

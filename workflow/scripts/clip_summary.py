@@ -17,7 +17,7 @@ def read(path: str, schema) -> pd.DataFrame:  # noqa: ANN001 - a pyarrow schema
 
 summary = pd.concat([read(p, CLIP_SUMMARY) for p in snakemake.input.clips], ignore_index=True)
 rejected = pd.concat([read(snakemake.input.manifest_rejected, INGEST_REJECTED)[REJECTED_CLIPS.names]
-                      .assign(stage="manifest")]
+                      .assign(stage="manifest"), read(snakemake.input.body_rejected, REJECTED_CLIPS).assign(stage="body")]
                      + [read(p, REJECTED_CLIPS).assign(stage="dynamics") for p in snakemake.input.rejected],
                      ignore_index=True)
 write_table(summary.sort_values("clip"), CLIP_SUMMARY, snakemake.output.summary)

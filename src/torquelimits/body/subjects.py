@@ -1,6 +1,7 @@
 """One rigid-body model per subject of a corpus: choose the body mesh, fit it, map it.
 
-BVH corpora (CMU skeleton) get an Anny ``cmu_mb`` body whose phenotype comes from the
+Clips arrive on the canonical skeleton (``ingest.retarget``). BVH and ASF/AMC corpora get an
+Anny ``cmu_mb`` body whose phenotype comes from the
 corpus's subjects table (height, mass, gender) or, without a height, from the skeleton's leg
 length (:func:`torquelimits.body.anny.fit_anny_phenotype`). AMASS corpora get the SMPL-family
 body of the corpus's model file (``corpus["body_model"]``) shaped by the clip's ``betas``, the
@@ -13,7 +14,7 @@ manifest, read from the corpus's motion store (:mod:`torquelimits.ingest.motion_
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -22,11 +23,11 @@ import numpy as np
 import pandas as pd
 
 from torquelimits.body.segments import (
-    CMU_ANNY_SEGMENT_MAP,
     BodyMesh,
     BodyModel,
     BodyModelError,
     build_body_model,
+    canonical_segment_map,
 )
 from torquelimits.body.smpl import smpl_body_mesh
 from torquelimits.core.config import config_section, corpus_config
@@ -164,7 +165,7 @@ def _anny_body(skeleton: Skeleton, info: SubjectInfo, body_config: Mapping[str, 
     return anny_body_mesh(phenotype, body_config["cache_dir"], anny_data_dir), phenotype
 
 
-def _smpl_body(skeleton: Skeleton, betas: np.ndarray, model_path: str, clip: str) -> BodyMesh:
+def _smpl_body(joint_names: tuple[str, ...], betas: np.ndarray, model_path: str, clip: str) -> BodyMesh:
 
     model = load_smpl_model(model_path)
     # As torquelimits.ingest.amass.shaped_joints does: AMASS stores 16 betas, models carry 10 or more,
@@ -172,7 +173,7 @@ def _smpl_body(skeleton: Skeleton, betas: np.ndarray, model_path: str, clip: str
     n_shape = model["shapedirs"].shape[2]
     betas = np.asarray(betas, dtype=float).ravel()[:n_shape]
     return smpl_body_mesh(model, betas, source=f"{model_path} with the betas of {clip}",
-                          segment_names=skeleton.names)
+                          segment_names=joint_names)
 
 
 def build_subject_model(subject: str, clip: Motion | str, corpus: Mapping[str, Any],
@@ -206,24 +207,20 @@ def build_subject_model(subject: str, clip: Motion | str, corpus: Mapping[str, A
         if fmt == "amass":
             if "betas" not in motion.meta:
                 raise BodyModelError(f"{clip_path}: the reader gave no betas")
-            mesh = _smpl_body(skeleton, motion.meta["betas"], str(corpus["body_model"]), clip_path)
-            names = skeleton.names
+            # The SMPL mesh has one segment per file joint; each goes to the canonical segment
+            # that carries that joint (hands and face joints to the wrist and head).
+            carriers = [(str(f), str(c)) for f, c in motion.meta["joint_carriers"]]  # file order
+            mesh = _smpl_body(tuple(f for f, _ in carriers), motion.meta["betas"], str(corpus["body_model"]),
+                              clip_path)
+            segment_map = {name: tuple(f for f, c in carriers if c == name) for name in skeleton.names}
             phenotype: dict[str, float] = {}
-            model, bones = build_body_model(
-                mesh, skeleton, {name: (name,) for name in names}, density=density, subject=subject,
-                contact_segments={names[j]: kind for j, kind in SMPL_CONTACTS.items() if j < len(names)},
-                lateral_pair=(names[SMPL_LEFT_HIP], names[SMPL_RIGHT_HIP]), voxel_size=voxel_size,
-                level_segments=[names[j] for j in SMPL_LEVEL if j < len(names)])
-        elif fmt == "bvh":
-            unknown = [name for name in skeleton.names if name not in CMU_ANNY_SEGMENT_MAP]
-            if unknown:  # before the (slow) phenotype fit, which needs the CMU leg bones
-                raise BodyModelError(f"skeleton bone {unknown[0]!r} is not in the segment map of the "
-                                     f"anny cmu_mb body (unknown bones: {unknown})")
+        elif fmt in ("bvh", "asf"):
             mesh, phenotype = _anny_body(skeleton, info or SubjectInfo(), body_config, density)
-            model, bones = build_body_model(mesh, skeleton, CMU_ANNY_SEGMENT_MAP, density=density,
-                                            subject=subject, voxel_size=voxel_size)
+            segment_map = canonical_segment_map(skeleton.names)
         else:
             raise BodyModelError(f"unknown corpus format {fmt!r}")
+        model, bones = build_body_model(mesh, skeleton, segment_map, density=density, subject=subject,
+                                        voxel_size=voxel_size)
     except (BodyModelError, SMPLModelError, MotionError, OSError) as error:  # say which subject and file
         raise BodyModelError(f"subject {subject} ({clip_path}): cannot build the body model: {error}") from error
     report = SubjectReport(subject=subject, clip=clip_path, body_source=mesh.source, phenotype=phenotype,
@@ -232,7 +229,9 @@ def build_subject_model(subject: str, clip: Motion | str, corpus: Mapping[str, A
 
 
 def build_subject_models(manifest: pd.DataFrame, corpus: Mapping[str, Any], body_config: Mapping[str, Any],
-                         stores: Mapping[int, MotionStore]) -> tuple[list[BodyModel], list[SubjectReport]]:
+                         stores: Mapping[int, MotionStore],
+                         on_error: Callable[[str, BodyModelError], None] | None = None
+                         ) -> tuple[list[BodyModel], list[SubjectReport]]:
     """Body models of every subject of a manifest, subjects in sorted order.
 
     Parameters
@@ -243,6 +242,8 @@ def build_subject_models(manifest: pd.DataFrame, corpus: Mapping[str, Any], body
         m); missing keys take the schema's defaults
     stores : the corpus's motion store per shard; each subject's first clip is read from
         the store of its shard, and its content hash must match the manifest
+    on_error : called with (subject, error) for a subject whose body cannot be built, which
+        is then left out; None: the error is raised
 
     Returns
     -------
@@ -258,9 +259,15 @@ def build_subject_models(manifest: pd.DataFrame, corpus: Mapping[str, Any], body
     models, reports = [], []
     for subject, (_, clip_id) in _first_clips(manifest).items():
         row = rows.loc[clip_id]
-        motion = stores[int(row["shard"])].read(clip_id, sha256=str(row["sha256"]))
-        model, report = build_subject_model(subject, motion, corpus, body_config, table.get(subject),
-                                            clip_id=clip_id)
+        try:
+            motion = stores[int(row["shard"])].read(clip_id, sha256=str(row["sha256"]))
+            model, report = build_subject_model(subject, motion, corpus, body_config, table.get(subject),
+                                                clip_id=clip_id)
+        except BodyModelError as error:
+            if on_error is None:
+                raise
+            on_error(subject, error)
+            continue
         models.append(model)
         reports.append(report)
     return models, reports

@@ -38,12 +38,23 @@ properties:
       properties:
         name: {type: string, pattern: "^[A-Za-z0-9_-]+$", description: The corpus's name in output paths.}
         path: {type: string, description: Folder of clips, searched recursively.}
-        format: {enum: [bvh, amass], default: bvh}
+        format: {enum: [bvh, amass, asf], default: bvh, description: "bvh, amass (.npz) or asf (.amc clips with their .asf skeleton)."}
         length_unit: {type: number, exclusiveMinimum: 0, default: 1.0, description: m per file length unit (BVH).}
-        up_axis: {enum: [y, z], default: y}
+        up_axis: {enum: [y, z, auto], default: y, description: "File axis that points up (BVH, ASF); auto: the axis the body stands along."}
         frame_rate: {type: [number, "null"], exclusiveMinimum: 0, default: null, description: null = from the file (Hz).}
         drop_first_frame: {enum: [auto, true, false], default: auto}
         body_model: {type: [string, "null"], default: null, description: SMPL-family model file (AMASS).}
+        skeleton: {type: [string, "null"], default: null, description: "ASF skeleton file (asf; null: <subject>.asf beside each clip)."}
+        joint_map:
+          description: "Skeleton family (auto = detect from the hierarchy) or {base, joints: {file joint: canonical joint or null}}; README, Supported skeleton families."
+          default: auto
+          oneOf:
+            - {enum: [auto, none, cmu_cgspeed, cmu_daz, bandai_namco, reallusion_cc, lafan1, mixamo, motionbuilder, cmu_asf, smpl, canonical]}
+            - type: object
+              additionalProperties: false
+              properties:
+                base: {enum: [auto, none, cmu_cgspeed, cmu_daz, bandai_namco, reallusion_cc, lafan1, mixamo, motionbuilder, cmu_asf, smpl, canonical]}
+                joints: {type: object, additionalProperties: {type: [string, "null"]}}
         subjects: {type: [string, "null"], default: null, description: "CSV: subject,height_m,mass_kg,gender."}
         shards: {type: integer, minimum: 1, maximum: 10000, default: 1, description: Jobs per stage for this corpus.}
   body:
@@ -106,8 +117,8 @@ properties:
         type: [object, "null"]
         default: null
         description: >-
-          Model joint -> kind (hinge | ball) and per-side skeleton joint names; replaces the
-          built-in CMU set (null: torquelimits.limits.coordinates.DEFAULT_JOINTS).
+          Model joint -> kind (hinge | ball) and per-side canonical joint names (knee_left, ...);
+          replaces the built-in set (null: torquelimits.limits.coordinates.DEFAULT_JOINTS).
         additionalProperties:
           type: object
           additionalProperties: false
@@ -115,6 +126,7 @@ properties:
           properties:
             kind: {enum: [hinge, ball]}
             sides: {type: object, additionalProperties: {type: string}}
+            optional: {type: boolean, default: false, description: Skip the joint when no corpus has it.}
       grid:
         type: object
         additionalProperties: false

@@ -20,9 +20,9 @@ from torquelimits.dynamics.contacts import GroundPlane
 __all__ = ["foot_sides", "support_phase", "foot_vertical_forces", "balancing_cop", "cop_inside_support",
            "peak_abs", "opensim_comparison"]
 
-#: Segment-name prefixes of the left and right feet (CMU and SMPL names).
-LEFT_FOOT = ("LeftFoot", "LeftToeBase", "L_Ankle", "L_Foot")
-RIGHT_FOOT = ("RightFoot", "RightToeBase", "R_Ankle", "R_Foot")
+#: Segments of the left and right feet (canonical joints).
+LEFT_FOOT = ("ankle_left", "toe_left")
+RIGHT_FOOT = ("ankle_right", "toe_right")
 
 
 def foot_sides(names: Sequence[str], contact_segments: NDArray[np.int64]) -> NDArray[np.int64]:
@@ -128,21 +128,25 @@ def peak_abs(values: NDArray[np.float64], mask: NDArray[np.bool_]) -> float:
     return float(selected.max()) if len(selected) else float("nan")
 
 
-#: OpenSim gait2392 coordinates compared, and the CMU segment (without side) that carries each.
-OPENSIM_COORDINATES = {"hip_flexion": "UpLeg", "knee_angle": "Leg", "ankle_angle": "Foot"}
+#: OpenSim gait2392 coordinates compared, and the canonical segment (without side) that carries each.
+OPENSIM_COORDINATES = {"hip_flexion": "hip", "knee_angle": "knee", "ankle_angle": "ankle"}
 
 
 def opensim_comparison(names: Sequence[str], joint_torques: NDArray[np.float64], active: NDArray[np.bool_],
                        forces: NDArray[np.float64], contact_segments: NDArray[np.int64],
-                       reference) -> dict[str, float]:
+                       reference, segment_rotations=None) -> dict[str, float]:
     """Figures of one run on the OpenSim walk against its plates and inverse dynamics.
 
     Parameters
     ----------
-    names : J segment names (CMU layout)
+    names : J canonical segment names
     joint_torques : (T, J, 3) N·m, segment frames; forces (T, C, 3) N; active (T, C) bool
     contact_segments : (C,) int
-    reference : DataFrame ``reference.parquet`` of ``../shared/mocap/opensim-walk`` (T rows)
+    reference : DataFrame ``reference.parquet`` of ``../shared/mocap/opensim-walk`` (T rows);
+        its axes are in the frames of the BVH file's segments
+    segment_rotations : (J, 3, 3), the clip's ``meta["segment_rotations"]`` (canonical axes in
+        the file segment's frame, ``ingest.retarget``), which carry the reference axes into
+        the canonical segment frames; None: the frames are the same
 
     Returns
     -------
@@ -166,9 +170,12 @@ def opensim_comparison(names: Sequence[str], joint_torques: NDArray[np.float64],
                                              / weight * 100)
     covered = reference["id_hip_flexion_r"].notna().to_numpy()
     for coordinate, segment in OPENSIM_COORDINATES.items():
-        for side, prefix in (("r", "Right"), ("l", "Left")):
+        for side, suffix in (("r", "right"), ("l", "left")):
+            j = list(names).index(f"{segment}_{suffix}")
             axis = reference[[f"axis_{coordinate}_{side}_{a}" for a in "xyz"]].to_numpy()
-            tau = np.einsum("ti,ti->t", joint_torques[:, list(names).index(prefix + segment)], axis)[covered]
+            if segment_rotations is not None:  # v_canonical = Rᵀ v_file, as rows: v · R
+                axis = axis @ np.asarray(segment_rotations[j], dtype=float)
+            tau = np.einsum("ti,ti->t", joint_torques[:, j], axis)[covered]
             ident = reference[f"id_{coordinate}_{side}"].to_numpy()[covered]
             key = f"{coordinate}_{'right' if side == 'r' else 'left'}"
             out[f"corr_{key}"] = float(np.corrcoef(tau, ident)[0, 1])
