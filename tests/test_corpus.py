@@ -226,3 +226,22 @@ def test_atomic_writes_leave_old_file_or_new_file_and_clean_leftovers(tmp_path):
     umask = os.umask(0)
     os.umask(umask)
     assert target.stat().st_mode & 0o777 == 0o666 & ~umask  # not mkstemp's 0600
+
+
+def test_asf_clips_depend_on_their_skeleton_file(tmp_path):
+    """An .amc clip is read with its .asf skeleton: editing the skeleton changes the clip's hash."""
+    root = tmp_path / "asf"
+    root.mkdir()
+    (root / "13.asf").write_text(":version 1.10\n")
+    for name in ("13_01.amc", "13_02.amc"):
+        (root / name).write_text(":FULLY-SPECIFIED\n1\n")
+    corpus = {"name": "a", "path": str(root), "format": "asf", "shards": 2}
+    results = tmp_path / "results"
+    write_stamps(corpus, results)
+    before = {c.clip_id: c.sha256 for c in list_corpus(corpus)}
+    assert before["13_01"] == before["13_02"] != file_sha256(root / "13_01.amc")
+    (root / "13.asf").write_text(":version 1.10\n:units\n")
+    after = {c.clip_id: c.sha256 for c in list_corpus(corpus, cache=listing_paths(results, corpus)["files"])}
+    assert all(after[c] != before[c] for c in before)
+    assert set(write_stamps(corpus, results)) >= {listing_paths(results, corpus)["shards"][clip_shard(c, 2)]
+                                                  for c in before}

@@ -25,7 +25,7 @@ from torquelimits.core.tables import INGEST_REJECTED, MANIFEST
 from torquelimits.ingest.amass import read_amass
 from torquelimits.ingest.asf import read_asf_amc
 from torquelimits.ingest.bvh import UP_AXIS_TO_Z, read_bvh
-from torquelimits.ingest.listing import ClipFile, file_sha256, list_corpus
+from torquelimits.ingest.listing import ClipFile, clip_sources, list_corpus, sources_sha256, sources_stat
 from torquelimits.ingest.motion_store import MotionStoreWriter
 from torquelimits.ingest.retarget import canonical_motion
 
@@ -138,12 +138,13 @@ def read_checked_clip(path: Path, corpus: Mapping[str, Any], clip_id: str, subje
     CorpusChangedError
         The file's content is no longer the listed one.
     """
-    before = path.stat()
-    if file_sha256(path) != sha256:
+    corpus = corpus_config(corpus)
+    sources = clip_sources(path, corpus)
+    before = sources_stat(sources)
+    if sources_sha256(sources) != sha256:
         raise CorpusChangedError(f"{path}: changed since the corpus was listed; run the workflow again")
     motion = read_clip(path, corpus, clip_id=clip_id, subject=subject)
-    after = path.stat()
-    if (after.st_size, after.st_mtime_ns) != (before.st_size, before.st_mtime_ns):
+    if sources_stat(sources) != before:
         raise CorpusChangedError(f"{path}: changed while it was read; run the workflow again")
     return motion
 

@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from torquelimits.core.atomic import write_text
+from torquelimits.core.config import corpus_config
 
 CLIP_SUFFIXES = {"bvh": (".bvh",), "amass": (".npz",), "asf": (".amc",)}
 SHARD_STAMP_HEADER = "clip_id\tsubject\trelpath\tsize\tsha256\tduplicate_of\n"
@@ -63,6 +64,33 @@ def file_sha256(path: str | Path) -> str:
         for block in iter(lambda: f.read(1 << 20), b""):
             digest.update(block)
     return digest.hexdigest()
+
+
+def clip_sources(path: Path, corpus: Mapping[str, Any]) -> list[Path]:
+    """The files a clip is read from: the clip file, and for ``asf`` corpora its skeleton file
+    (the corpus's ``skeleton``, else ``<subject>.asf`` beside the clip, else the only ``.asf``
+    there, as :func:`torquelimits.ingest.asf.read_asf_amc` finds it)."""
+    if corpus["format"] != "asf":
+        return [path]
+    if corpus.get("skeleton"):
+        return [path, Path(corpus["skeleton"])]
+    guess = path.with_name(path.stem.split("_")[0] + ".asf")
+    found = [guess] if guess.is_file() else sorted(path.parent.glob("*.asf"))
+    return [path, *found[:1]] if len(found) <= 1 else [path, *found]
+
+
+def sources_sha256(paths: list[Path]) -> str:
+    """Content hash of a clip: its file's SHA-256, or for several source files the SHA-256 of
+    their SHA-256s in order (a changed skeleton file changes every clip read with it)."""
+    if len(paths) == 1:
+        return file_sha256(paths[0])
+    return hashlib.sha256("".join(file_sha256(p) for p in paths).encode()).hexdigest()
+
+
+def sources_stat(paths: list[Path]) -> tuple[int, int]:
+    """(total size, newest mtime_ns) of a clip's source files: the hash cache's key."""
+    stats = [p.stat() for p in paths]
+    return sum(s.st_size for s in stats), max(s.st_mtime_ns for s in stats)
 
 
 def clip_shard(clip_id: str, n_shards: int) -> int:
@@ -139,18 +167,25 @@ def list_corpus(corpus: Mapping[str, Any], cache: Path | None = None) -> list[Cl
     cache : ``files.tsv`` of an earlier listing: files whose size and mtime are unchanged
         keep their hash instead of being read again; rewritten when the listing changed.
     """
+    corpus = corpus_config(corpus)
     root = Path(corpus["path"])
     fmt = corpus["format"]
     known = read_files_table(cache) if cache is not None else {}
     clips, rows = [], []
     for rel, size, mtime in scan_files(root, CLIP_SUFFIXES[fmt]):
+        sources = clip_sources(root / rel, corpus)
+        try:
+            if size >= 0 and len(sources) > 1:
+                size, mtime = sources_stat(sources)
+        except OSError:
+            size = -1
         if size < 0:
             sha = ""
         elif rel in known and known[rel][:2] == (size, mtime):
             sha = known[rel][2]
         else:
             try:
-                sha = file_sha256(root / rel)
+                sha = sources_sha256(sources)
             except OSError:
                 sha = ""
         clip_id, subject = clip_identity(rel, fmt)
