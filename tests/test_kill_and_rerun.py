@@ -92,7 +92,7 @@ def setup(tmp_path_factory):
     config["corpora"] = [{"name": "tiny", "path": str(corpus), "format": "bvh", "length_unit": 0.056444,
                           "subjects": str(corpus / "subjects.csv"), "shards": 2}]
     config["body"] = {"cache_dir": str(base / "body_cache")}
-    config["limits"] = {"joints": {"knee": {"kind": "hinge", "sides": {"left": "LeftLeg", "right": "RightLeg"}}},
+    config["limits"] = {"joints": {"knee": {"kind": "hinge", "sides": {"left": "knee_left", "right": "knee_right"}}},
                         "grid": {"angle_bins": 6, "velocity_bins": 4, "count_threshold": 5, "top_k": 3},
                         "training": {"samples_per_cell": 10, "max_epochs": 2},
                         "plots": {"max_points": 200, "dpi": 30}}
