@@ -4,9 +4,9 @@ Asserts the figures this stage reaches (benchmarks/validation_figures.py prints 
 contact on >= 95 % of plate-loaded frames with <= 2 % false contacts, each foot's vertical
 force within 10 % of body weight rms of its plate (double support included), and sagittal
 torques correlating with OpenSim's: ankle >= 0.9, knee >= 0.8, hip >= 0.85 (the issue asks 0.9
-for the hip; reached 0.92 right, 0.87 left). On CMU 02_01 the mean vertical force is body
+for the hip; reached 0.89 right, 0.86 left). On CMU 02_01 the mean vertical force is body
 weight within 5 % and the double-support hip peaks lie below the top of the published
-0.6-1.2 N·m/kg (Winter 2009).
+0.6-1.2 N·m/kg (Winter 2009), and the residual root moment has a median of at most 3 N·m.
 """
 
 from __future__ import annotations
@@ -68,3 +68,7 @@ def test_cmu_walk_ground_force_is_body_weight_and_double_support_hips_are_in_ran
     for hip in ("hip_left", "hip_right"):
         peak = V.peak_abs(result.joint_torques[:, names.index(hip), 0], double) / body.total_mass
         assert 0.3 < peak <= 1.2, (hip, peak)
+    # The root moment the contacts leave unexplained: median <= 3 N·m over contact frames
+    # (issue 10; measured 0.6 N·m with the canonical skeleton, 14.8 N·m before the issue).
+    contact = result.active.any(axis=1)
+    assert np.nanmedian(np.linalg.norm(result.root_residual[contact, 3:], axis=1)) <= 3.0
