@@ -208,3 +208,40 @@ def test_recreated_listing_file_keeps_the_time_of_what_was_built_from_it(corpus,
     paths["shards"][0].unlink()
     assert write_stamps(corpus, results) == [paths["shards"][0]]
     assert paths["shards"][0].stat().st_mtime_ns == 10**18  # not newer than the store built from it
+
+
+def test_atomic_writes_leave_old_file_or_new_file_and_clean_leftovers(tmp_path):
+    from torquelimits.core.atomic import atomic_path, write_text
+
+    target = tmp_path / "out.txt"
+    write_text(target, "old")
+    with pytest.raises(KeyboardInterrupt):
+        with atomic_path(target) as tmp:
+            tmp.write_text("half")
+            raise KeyboardInterrupt  # a kill
+    assert target.read_text() == "old" and [p.name for p in tmp_path.iterdir()] == ["out.txt"]
+    (tmp_path / ".out.txt.abc123.partial").write_text("left by a SIGKILL")
+    write_text(target, "new")
+    assert target.read_text() == "new" and [p.name for p in tmp_path.iterdir()] == ["out.txt"]
+    umask = os.umask(0)
+    os.umask(umask)
+    assert target.stat().st_mode & 0o777 == 0o666 & ~umask  # not mkstemp's 0600
+
+
+def test_asf_clips_depend_on_their_skeleton_file(tmp_path):
+    """An .amc clip is read with its .asf skeleton: editing the skeleton changes the clip's hash."""
+    root = tmp_path / "asf"
+    root.mkdir()
+    (root / "13.asf").write_text(":version 1.10\n")
+    for name in ("13_01.amc", "13_02.amc"):
+        (root / name).write_text(":FULLY-SPECIFIED\n1\n")
+    corpus = {"name": "a", "path": str(root), "format": "asf", "shards": 2}
+    results = tmp_path / "results"
+    write_stamps(corpus, results)
+    before = {c.clip_id: c.sha256 for c in list_corpus(corpus)}
+    assert before["13_01"] == before["13_02"] != file_sha256(root / "13_01.amc")
+    (root / "13.asf").write_text(":version 1.10\n:units\n")
+    after = {c.clip_id: c.sha256 for c in list_corpus(corpus, cache=listing_paths(results, corpus)["files"])}
+    assert all(after[c] != before[c] for c in before)
+    assert set(write_stamps(corpus, results)) >= {listing_paths(results, corpus)["shards"][clip_shard(c, 2)]
+                                                  for c in before}
