@@ -116,7 +116,7 @@ def test_rescaled_limits_follow_the_target_body(small_package):
     from torquelimits.limits.coordinates import joint_coordinate_table
 
     coords, _, _ = joint_coordinate_table(synthetic_samples(two_subjects=True),
-                                          {"knee": {"kind": "hinge", "sides": {"left": "LeftLeg"}}})
+                                          {"knee": {"kind": "hinge", "sides": {"left": "knee_left"}}})
     pooled = absolute.grid("knee_left")
     errors = {"rescaled": 0.0, "absolute": 0.0}
     for subject, (mass, height) in SUBJECT_SIZES.items():
@@ -214,3 +214,5 @@ def test_model_card_reports_the_share_inside_the_hard_limit(small_package):
     lines = [line for line in card.splitlines() if line.startswith("- knee left:")]
     assert len(lines) == 1 and "% of cells inside" in lines[0]
     assert "hip left: not compared: modelled as a 3-DoF magnitude" in card
+    manifest = json.loads((small_package / "manifest.json").read_text())
+    assert manifest["anderson2007"]["signs"] == {"knee_left": 1, "knee_right": 1}

@@ -10,25 +10,28 @@ import pytest
 
 from torquelimits.core.tables import INGEST_REJECTED, MANIFEST, conform
 from torquelimits.core.motion import Motion, MotionError
-from torquelimits.ingest.bvh import read_bvh, write_bvh
-from torquelimits.ingest.corpus import CorpusChangedError, build_manifest, ingest_clips
+from torquelimits.ingest.bvh import write_bvh
+from torquelimits.ingest.corpus import CorpusChangedError, build_manifest, ingest_clips, read_clip
 from torquelimits.ingest.listing import (clip_shard, file_sha256, list_corpus, listing_paths, read_shard_stamp,
                                          write_stamps)
 from torquelimits.ingest.motion_store import MotionStore, MotionStoreError, MotionStoreWriter
 
+from families import canonical_test_motion
 from test_bvh import small_motion
 
 
 @pytest.fixture
 def corpus(tmp_path):
+    """Full-body clips on the canonical skeleton (100 Hz), a truncated one and a 2-frame one."""
     root = tmp_path / "corpus"
     (root / "sub").mkdir(parents=True)
     for k, n in enumerate([40, 60, 25]):
-        write_bvh(small_motion(n_frames=n, seed=k), root / ("sub" if k == 2 else ".") / f"{k + 7:02d}_{k:02d}.bvh")
+        write_bvh(canonical_test_motion(n_frames=n, frame_rate=100.0), root / ("sub" if k == 2 else ".")
+                  / f"{k + 7:02d}_{k:02d}.bvh")
     good = (root / "07_00.bvh").read_text().splitlines()
     (root / "08_bad_truncated.bvh").write_text("\n".join(good[:-4]))
-    m = small_motion()
-    write_bvh(Motion(m.skeleton, m.root_position[:2], m.rotations[:2], 100.0), root / "09_short.bvh")
+    m = canonical_test_motion(n_frames=2, frame_rate=100.0)
+    write_bvh(m, root / "09_short.bvh")
     return {"name": "tiny", "path": str(root), "format": "bvh", "length_unit": 1.0, "up_axis": "y",
             "drop_first_frame": False, "frame_rate": None, "shards": 2}
 
@@ -55,6 +58,18 @@ def test_strict_mode_fails_on_first_bad_clip(corpus, tmp_path):
         build_manifest(corpus, tmp_path / "motions", strict=True)
 
 
+def test_a_skeleton_of_no_known_family_is_rejected_with_the_families_named(corpus, tmp_path):
+    """Decision: no generic fallback. A 5-joint skeleton (no hips, no arms) cannot carry a
+    body; it is rejected, naming the file, the family search and the ``joint_map`` way out."""
+    path = f"{corpus['path']}/10_tiny.bvh"
+    write_bvh(small_motion(n_frames=30), path)
+    manifest, rejected = build_manifest(corpus, tmp_path / "store")
+    assert "10_tiny" not in set(manifest["clip_id"])
+    reason = dict(zip(rejected["clip_id"], rejected["reason"]))["10_tiny"]
+    assert "10_tiny.bvh: skeleton family not recognised" in reason
+    assert "cmu_cgspeed" in reason and "joint_map" in reason
+
+
 def test_manifest_and_store_are_deterministic(corpus, tmp_path):
     a, _ = build_manifest(corpus, tmp_path / "a")
     b, _ = build_manifest(corpus, tmp_path / "b")
@@ -68,7 +83,7 @@ def test_store_gives_back_exactly_what_the_reader_read(corpus, tmp_path):
     for row in manifest.itertuples():
         store = MotionStore(tmp_path / "motions" / f"shard{row.shard}.arrow")
         stored = store.read(row.clip_id, sha256=row.sha256)
-        direct = read_bvh(row.path, length_unit=1.0, drop_first_frame=False, clip_id=row.clip_id, subject=row.subject)
+        direct = read_clip(row.path, corpus, clip_id=row.clip_id, subject=row.subject)  # on the canonical skeleton
         assert stored.skeleton.names == direct.skeleton.names
         for name in ("parents", "offsets", "end_offsets"):
             np.testing.assert_array_equal(getattr(stored.skeleton, name), getattr(direct.skeleton, name))
@@ -193,3 +208,40 @@ def test_recreated_listing_file_keeps_the_time_of_what_was_built_from_it(corpus,
     paths["shards"][0].unlink()
     assert write_stamps(corpus, results) == [paths["shards"][0]]
     assert paths["shards"][0].stat().st_mtime_ns == 10**18  # not newer than the store built from it
+
+
+def test_atomic_writes_leave_old_file_or_new_file_and_clean_leftovers(tmp_path):
+    from torquelimits.core.atomic import atomic_path, write_text
+
+    target = tmp_path / "out.txt"
+    write_text(target, "old")
+    with pytest.raises(KeyboardInterrupt):
+        with atomic_path(target) as tmp:
+            tmp.write_text("half")
+            raise KeyboardInterrupt  # a kill
+    assert target.read_text() == "old" and [p.name for p in tmp_path.iterdir()] == ["out.txt"]
+    (tmp_path / ".out.txt.abc123.partial").write_text("left by a SIGKILL")
+    write_text(target, "new")
+    assert target.read_text() == "new" and [p.name for p in tmp_path.iterdir()] == ["out.txt"]
+    umask = os.umask(0)
+    os.umask(umask)
+    assert target.stat().st_mode & 0o777 == 0o666 & ~umask  # not mkstemp's 0600
+
+
+def test_asf_clips_depend_on_their_skeleton_file(tmp_path):
+    """An .amc clip is read with its .asf skeleton: editing the skeleton changes the clip's hash."""
+    root = tmp_path / "asf"
+    root.mkdir()
+    (root / "13.asf").write_text(":version 1.10\n")
+    for name in ("13_01.amc", "13_02.amc"):
+        (root / name).write_text(":FULLY-SPECIFIED\n1\n")
+    corpus = {"name": "a", "path": str(root), "format": "asf", "shards": 2}
+    results = tmp_path / "results"
+    write_stamps(corpus, results)
+    before = {c.clip_id: c.sha256 for c in list_corpus(corpus)}
+    assert before["13_01"] == before["13_02"] != file_sha256(root / "13_01.amc")
+    (root / "13.asf").write_text(":version 1.10\n:units\n")
+    after = {c.clip_id: c.sha256 for c in list_corpus(corpus, cache=listing_paths(results, corpus)["files"])}
+    assert all(after[c] != before[c] for c in before)
+    assert set(write_stamps(corpus, results)) >= {listing_paths(results, corpus)["shards"][clip_shard(c, 2)]
+                                                  for c in before}

@@ -18,9 +18,9 @@ from torquelimits.limits.stream import frame_runs, merge_frame_runs, read_joint_
 from torquelimits.package.parts import write_part
 from torquelimits.package.publish import build_and_publish, publish_parts
 
-JOINTS = {"knee": {"kind": "hinge", "sides": {"left": "LeftLeg", "right": "RightLeg"}},
+JOINTS = {"knee": {"kind": "hinge", "sides": {"left": "knee_left", "right": "knee_right"}},
           "hip": {"kind": "ball", "sides": {"left": "LeftUpLeg"}}}
-SKELETON = ["Hips", "LeftUpLeg", "LeftLeg", "RightUpLeg", "RightLeg"]
+SKELETON = ["Hips", "LeftUpLeg", "knee_left", "RightUpLeg", "knee_right"]
 
 
 def _clip_table(corpus: str, clip: str, subject: str, n: int, rng: np.random.Generator) -> pa.Table:
@@ -85,7 +85,7 @@ def test_writer_puts_each_joint_in_its_own_row_groups(corpora):
     assert table.schema.field("tau_x").type == pa.float32()
     assert pa.types.is_dictionary(table.schema.field("clip").type)
     # Each joint's rows keep the order they were added in (clip, then frame).
-    knee = table.filter(pa.compute.equal(table["joint"].cast(pa.string()), "LeftLeg")).to_pandas()
+    knee = table.filter(pa.compute.equal(table["joint"].cast(pa.string()), "knee_left")).to_pandas()
     assert list(knee["clip"].astype(str).unique()) == [f"cmu_0_{c}" for c in range(3)]
     assert (np.diff(knee.loc[knee["clip"] == "cmu_0_0", "frame"]) == 1).all()
 
@@ -93,9 +93,9 @@ def test_writer_puts_each_joint_in_its_own_row_groups(corpora):
 def test_joint_rows_and_counts_match_filter_samples(corpora):
     _, files = corpora
     samples = pd.concat([pd.read_parquet(p) for p in files["sfu"]], ignore_index=True)
-    knee = samples[samples["joint"] == "RightLeg"]
+    knee = samples[samples["joint"] == "knee_right"]
     kept, counts = jc.filter_samples(knee)
-    rows = read_joint_rows(files["sfu"], "RightLeg")
+    rows = read_joint_rows(files["sfu"], "knee_right")
     assert rows.counts == counts
     np.testing.assert_array_equal(rows.values[:, 6:9], kept[list(jc.TAU_COLUMNS)].to_numpy(float))
     np.testing.assert_array_equal(rows.frame, kept["frame"].to_numpy())

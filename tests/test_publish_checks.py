@@ -12,7 +12,7 @@ import pytest
 
 from torquelimits.package import publish as mp
 
-JOINTS = {"knee": {"kind": "hinge", "sides": {"left": "LeftLeg"}}}
+JOINTS = {"knee": {"kind": "hinge", "sides": {"left": "knee_left"}}}
 GIT = {"commit": "0" * 40, "dirty": False, "commit_time": "2026-01-02T03:04:05+00:00"}
 
 
@@ -24,7 +24,7 @@ def samples(n: int = 3000) -> pd.DataFrame:
     zero = np.zeros(n)
     return pd.DataFrame({
         "corpus": "c", "clip": "c1", "subject": "s", "frame": np.arange(n, dtype=np.int32), "time": np.arange(n) / 120,
-        "joint": "LeftLeg", "rot_x": flexion, "rot_y": zero, "rot_z": zero, "omega_x": velocity, "omega_y": zero,
+        "joint": "knee_left", "rot_x": flexion, "rot_y": zero, "rot_z": zero, "omega_x": velocity, "omega_y": zero,
         "omega_z": zero, "tau_x": torque, "tau_y": zero, "tau_z": zero, "n_contacts": np.int16(1), "grf_x": 0.0,
         "grf_y": 0.0, "grf_z": 700.0, "residual_force": 0.0, "residual_moment": 0.0, "qp_status": "ok"})
 
@@ -114,3 +114,24 @@ def test_package_bytes_do_not_depend_on_the_time(tmp_path, monkeypatch):
     publish("models")
     manifest = json.loads((tmp_path / "c" / "models" / "p" / "1.0.0" / "manifest.json").read_text())
     assert manifest["created_at"] == "2023-11-14T22:13:20+00:00"
+
+
+def test_git_state_is_read_from_the_given_checkout(tmp_path):
+    """The workflow passes the folder of its Snakefile, not where torquelimits is installed."""
+    import subprocess
+
+    from torquelimits.package.provenance import git_state
+
+    def git(*args: str) -> str:
+        return subprocess.run(["git", "-C", str(tmp_path), *args], capture_output=True, text=True,
+                              check=True).stdout.strip()
+
+    git("init", "-q")
+    (tmp_path / "Snakefile").write_text("# a workflow\n")
+    git("add", "Snakefile")
+    git("-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "first")
+    state = git_state(tmp_path)
+    assert state == {"commit": git("rev-parse", "HEAD"), "dirty": False,
+                     "commit_time": git("log", "-1", "--format=%cI")}
+    (tmp_path / "Snakefile").write_text("# edited\n")
+    assert git_state(tmp_path)["dirty"] is True

@@ -21,12 +21,13 @@ schema                    file (below ``results/<corpus>/``)  written by -> read
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
+
+from torquelimits.core.atomic import atomic_path
 
 
 class TableSchemaError(ValueError):
@@ -50,7 +51,7 @@ REJECTED_CLIPS = pa.schema([("clip_id", pa.string()), ("path", pa.string()), ("r
 #: once) that clip's id in ``duplicate_of`` ("" otherwise).
 INGEST_REJECTED = pa.schema([("clip_id", pa.string()), ("subject", pa.string()), ("path", pa.string()),
                              ("sha256", pa.string()), ("duplicate_of", pa.string()), ("reason", pa.string())])
-#: Every rejected clip of a corpus, with the stage (``manifest`` or ``dynamics``) that rejected it.
+#: Every rejected clip of a corpus, with the stage (``manifest``, ``body`` or ``dynamics``) that rejected it.
 ALL_REJECTED = REJECTED_CLIPS.append(pa.field("stage", pa.string()))
 
 #: Inertia tensor columns of :data:`BODY_SEGMENTS`, kg·m² about the segment COM, segment axes.
@@ -128,12 +129,8 @@ def write_table(table: pa.Table | pd.DataFrame, schema: pa.Schema, path: str | P
     """Write a table of ``schema`` to Parquet under a temporary name, then rename it into place."""
     path = Path(path)
     arrow = conform(table, schema, str(path))
-    temporary = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    try:
+    with atomic_path(path) as temporary:
         pq.write_table(arrow, temporary)
-        os.replace(temporary, path)
-    finally:
-        temporary.unlink(missing_ok=True)
 
 
 def check_columns(columns: list[str] | tuple[str, ...] | pd.Index, required: tuple[str, ...], name: str) -> None:

@@ -45,7 +45,7 @@ BATCH_FRAMES = 16384
 #: minimum-effort one (root residual first, then the joint torques; docs/decisions.md).
 SPLITS = ("min_norm", "min_effort")
 #: Feet the stage requires: a clip whose skeleton has none of them cannot stand on the ground.
-FOOT_SEGMENTS = ("LeftFoot", "RightFoot", "LeftToeBase", "RightToeBase")
+FOOT_SEGMENTS = ("ankle_left", "ankle_right", "toe_left", "toe_right")
 
 
 @dataclass(frozen=True)

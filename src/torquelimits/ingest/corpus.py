@@ -4,8 +4,10 @@ A corpus config (one entry of ``corpora`` in ``config.yaml``) has ``name``, ``pa
 ``format`` (``bvh`` or ``amass``), ``length_unit`` (m per file unit, BVH), ``up_axis``,
 ``frame_rate`` (null: from the file), ``drop_first_frame`` (``auto``, true, false),
 ``body_model`` (AMASS: SMPL-family model file), ``subjects`` (optional CSV: subject,
-height_m, mass_kg, gender) and ``shards``; missing keys take the config schema's defaults
-(:func:`torquelimits.core.config.corpus_config`).
+height_m, mass_kg, gender), ``joint_map`` (``auto``, a skeleton family or a user map, see
+``ingest.families``) and ``shards``; missing keys take the config schema's defaults
+(:func:`torquelimits.core.config.corpus_config`). Every clip is carried onto the canonical
+skeleton on reading (``ingest.retarget``).
 """
 
 from __future__ import annotations
@@ -14,15 +16,18 @@ from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pandas as pd
 
 from torquelimits.core.config import corpus_config
-from torquelimits.core.motion import Motion, MotionError, check_motion
+from torquelimits.core.motion import Motion, MotionError, check_motion, forward_kinematics
 from torquelimits.core.tables import INGEST_REJECTED, MANIFEST
 from torquelimits.ingest.amass import read_amass
-from torquelimits.ingest.bvh import read_bvh
-from torquelimits.ingest.listing import ClipFile, file_sha256, list_corpus
+from torquelimits.ingest.asf import read_asf_amc
+from torquelimits.ingest.bvh import UP_AXIS_TO_Z, read_bvh
+from torquelimits.ingest.listing import ClipFile, clip_sources, list_corpus, sources_sha256, sources_stat
 from torquelimits.ingest.motion_store import MotionStoreWriter
+from torquelimits.ingest.retarget import canonical_motion
 
 MANIFEST_COLUMNS = MANIFEST.names  # torquelimits.core.tables.MANIFEST
 REJECTED_COLUMNS = INGEST_REJECTED.names  # torquelimits.core.tables.INGEST_REJECTED
@@ -60,7 +65,8 @@ def corpus_config_problems(corpora: list[Mapping[str, Any]], generated: Iterable
 
 def read_clip(path: str | Path, corpus: dict[str, Any], clip_id: str | None = None,
               subject: str | None = None) -> Motion:
-    """Read one clip of a corpus and check it (:func:`~torquelimits.core.motion.check_motion`).
+    """Read one clip of a corpus onto the canonical skeleton and check it
+    (:func:`~torquelimits.core.motion.check_motion`).
 
     Raises
     ------
@@ -68,6 +74,41 @@ def read_clip(path: str | Path, corpus: dict[str, Any], clip_id: str | None = No
         Naming the file and the problem.
     """
     corpus = corpus_config(corpus)
+    # AMASS clips are Z up by construction (the reader turns SMPL's Y-up template).
+    up_axis = "z" if corpus["format"] == "amass" else str(corpus["up_axis"]).lower()
+    if up_axis == "auto":
+        motion = _read_canonical(path, dict(corpus, up_axis="z"), clip_id, subject)
+        found = standing_axis(motion, "z")
+        if found not in UP_AXIS_TO_Z:
+            raise MotionError(f"{path}: the body stands along the file's {found} axis; only +y and +z "
+                              "up axes are supported")
+        if found != "z":
+            motion = _read_canonical(path, dict(corpus, up_axis=found), clip_id, subject)
+    else:
+        motion = _read_canonical(path, corpus, clip_id, subject)
+        found = standing_axis(motion, up_axis)
+        if found != up_axis:
+            raise MotionError(f"{path}: the body stands along the file's {found} axis, but the corpus says "
+                              f"up_axis {up_axis!r}; set the corpus up_axis to {found.lstrip('+')!r} (or 'auto')")
+    check_motion(motion)
+    return motion
+
+
+def standing_axis(motion: Motion, up_axis: str) -> str:
+    """The file axis ("x", "y", "z", or with a "-" when negative) along which the body of a
+    canonical ``motion`` read with ``up_axis`` stands: the median over frames of the head's
+    offset from the midpoint of the ankles, taken back into the file's axes."""
+    positions, _ = forward_kinematics(motion.skeleton, motion.root_position, motion.rotations)
+    index = motion.skeleton.index
+    mid_ankles = 0.5 * (positions[:, index("ankle_left")] + positions[:, index("ankle_right")])
+    upward = np.median(positions[:, index("head")] - mid_ankles, axis=0)
+    in_file = UP_AXIS_TO_Z[up_axis].T @ upward  # world = C · file
+    axis = int(np.argmax(np.abs(in_file)))
+    return ("" if in_file[axis] > 0 else "-") + "xyz"[axis]
+
+
+def _read_canonical(path: str | Path, corpus: dict[str, Any], clip_id: str | None, subject: str | None) -> Motion:
+    """The clip read by its format's reader, on the canonical skeleton (not yet checked)."""
     fmt = corpus["format"]
     if fmt == "bvh":
         motion = read_bvh(path, length_unit=corpus["length_unit"], up_axis=corpus["up_axis"],
@@ -78,10 +119,12 @@ def read_clip(path: str | Path, corpus: dict[str, Any], clip_id: str | None = No
             raise MotionError(f"{path}: corpus {corpus.get('name')!r} has format amass but no body_model file")
         motion = read_amass(path, corpus["body_model"], frame_rate=corpus["frame_rate"],
                             clip_id=clip_id, subject=subject)
+    elif fmt == "asf":
+        motion = read_asf_amc(path, skeleton_path=corpus["skeleton"], up_axis=corpus["up_axis"],
+                              frame_rate=corpus["frame_rate"], clip_id=clip_id, subject=subject)
     else:
         raise MotionError(f"{path}: unknown corpus format {fmt!r}")
-    check_motion(motion)
-    return motion
+    return canonical_motion(motion, corpus["joint_map"])
 
 
 def read_checked_clip(path: Path, corpus: Mapping[str, Any], clip_id: str, subject: str,
@@ -95,12 +138,13 @@ def read_checked_clip(path: Path, corpus: Mapping[str, Any], clip_id: str, subje
     CorpusChangedError
         The file's content is no longer the listed one.
     """
-    before = path.stat()
-    if file_sha256(path) != sha256:
+    corpus = corpus_config(corpus)
+    sources = clip_sources(path, corpus)
+    before = sources_stat(sources)
+    if sources_sha256(sources) != sha256:
         raise CorpusChangedError(f"{path}: changed since the corpus was listed; run the workflow again")
     motion = read_clip(path, corpus, clip_id=clip_id, subject=subject)
-    after = path.stat()
-    if (after.st_size, after.st_mtime_ns) != (before.st_size, before.st_mtime_ns):
+    if sources_stat(sources) != before:
         raise CorpusChangedError(f"{path}: changed while it was read; run the workflow again")
     return motion
 

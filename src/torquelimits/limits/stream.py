@@ -208,7 +208,7 @@ def stream_joint_coordinates(spec: jc.JointSpec, files: Mapping[str, Sequence[st
             found = True
             v = rows.values
             angle, velocity, torque, axis = jc.scalar_coordinates(
-                v[:, 0:3], v[:, 3:6], v[:, 6:9], spec.kind, f"corpus {corpus!r} joint {skeleton_joint!r}")
+                v[:, 0:3], v[:, 3:6], v[:, 6:9], spec.kind, skeleton_joint, f"corpus {corpus!r} joint {skeleton_joint!r}")
             if axis is not None:
                 axis_rows.append(jc.hinge_axis_row(corpus, spec, side, axis, len(v)))
             good = np.isfinite(velocity)

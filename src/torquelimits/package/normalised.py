@@ -15,6 +15,7 @@ import pandas as pd
 
 from torquelimits.limits import grids as lg
 from torquelimits.limits.fit import FittedLimit
+from torquelimits.package import anderson2007
 from torquelimits.package.load import NORMALISED_GRIDS, NORMALISED_UNIT, joint_key
 
 PLOT_SAMPLES = "plot_samples.parquet"
@@ -131,7 +132,7 @@ def plot_sample_table(fitted: Sequence[FittedLimit], coords: pd.DataFrame, sizes
 
 
 def part_tables(fitted: Sequence[FittedLimit], coords: pd.DataFrame, limits: Mapping[str, Any],
-                sizes: pd.DataFrame | None) -> tuple[pd.DataFrame, pd.DataFrame | None]:
+                sizes: pd.DataFrame | None) -> tuple[pd.DataFrame, pd.DataFrame | None, dict[str, int]]:
     """The consumer tables of some joints (a package part, :mod:`torquelimits.package.parts`).
 
     Returns
@@ -140,18 +141,34 @@ def part_tables(fitted: Sequence[FittedLimit], coords: pd.DataFrame, limits: Map
         :func:`plot_sample_table` plus ``model_joint`` and ``side`` (the package plots' dots)
     normalised : DataFrame or None
         :func:`normalised_grid_table`, None without sizes
+    signs : :func:`anderson_signs`
     """
     dots = plot_sample_table(fitted, coords, sizes, limits["plots"]["max_points"])
     keys = {joint_key(item.grid.joint, item.grid.side): (item.grid.joint, item.grid.side) for item in fitted}
     dots.insert(1, "model_joint", [keys[k][0] for k in dots["joint_name"]])
     dots.insert(2, "side", [keys[k][1] for k in dots["joint_name"]])
     normalised = normalised_grid_table(fitted, coords, sizes, limits["grid"]) if sizes is not None else None
-    return dots, normalised
+    return dots, normalised, anderson_signs(fitted, coords)
+
+
+def anderson_signs(fitted: Sequence[FittedLimit], coords: pd.DataFrame) -> dict[str, int]:
+    """Anderson angle sign of every hinge hip, knee and ankle, keyed by public joint name
+    (:func:`torquelimits.package.anderson2007.hinge_sign`)."""
+    signs = {}
+    for item in fitted:
+        grid = item.grid
+        if grid.kind != "hinge":
+            continue
+        rows = coords[(coords["model_joint"] == grid.joint) & (coords["side"] == grid.side)]
+        sign = anderson2007.hinge_sign(grid.joint, rows["torque"].to_numpy())
+        if sign is not None:
+            signs[joint_key(grid.joint, grid.side)] = sign
+    return signs
 
 
 def write_consumer_files(directory: Path, plot_samples: pd.DataFrame, normalised: pd.DataFrame | None,
-                         data: Mapping[str, Any], used_subjects: pd.DataFrame, sizes: pd.DataFrame | None
-                         ) -> tuple[list[str], dict[str, Any]]:
+                         data: Mapping[str, Any], used_subjects: pd.DataFrame, sizes: pd.DataFrame | None,
+                         signs: Mapping[str, int]) -> tuple[list[str], dict[str, Any]]:
     """Write ``grids_normalised.parquet`` (when sizes are known) and ``plot_samples.parquet``.
 
     Parameters
@@ -160,17 +177,22 @@ def write_consumer_files(directory: Path, plot_samples: pd.DataFrame, normalised
     data : ``corpora``, ``clips``, ``frames``, ``subjects`` (counts) of the samples used
     used_subjects : ``corpus, subject`` of the samples used
     sizes : body size per subject (:data:`SIZE_COLUMNS`), or None
+    signs : the parts' :func:`anderson_signs`, merged
 
     Returns
     -------
     files : list of str
         Names written.
     manifest : dict
-        Manifest entries: ``data`` and, with sizes, ``normalisation``.
+        Manifest entries: ``data``, ``anderson2007`` (angle signs) and, with sizes,
+        ``normalisation``.
     """
     directory = Path(directory)
     files = [PLOT_SAMPLES]
-    extra: dict[str, Any] = {"data": dict(data)}
+    extra: dict[str, Any] = {"data": dict(data), "anderson2007": {
+        "signs": dict(signs),
+        "rule": "Anderson angle = sign x package angle; hip, knee +1; ankle -1 when the mean "
+                "ankle torque is positive (positive = plantarflexion), else +1"}}
     if sizes is not None:
         used = sizes.merge(used_subjects.astype({"subject": str}).drop_duplicates(), on=["corpus", "subject"])
         normalised.to_parquet(directory / NORMALISED_GRIDS, index=False)

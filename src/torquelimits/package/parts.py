@@ -4,7 +4,7 @@ A part holds, for the joints it covers, the ONNX files (final names, copied into
 they are) and the tables the package step merges: ``grids.parquet`` and ``summary.parquet``
 (rows in joint-config order), ``axes.parquet`` (hinge axes), ``frames.parquet`` (frames used,
 as runs per clip), ``counts.json`` (sample row counts), ``plot_samples.parquet`` (the dots of
-the plots) and, with body sizes, ``grids_normalised.parquet``. The package step draws the
+the plots), ``anderson_signs.json`` and, with body sizes, ``grids_normalised.parquet``. The package step draws the
 plots (their Anderson bound needs the mean body of every joint's subjects).
 The limits stage writes one part per model joint, as parallel jobs; the in-memory
 :func:`torquelimits.package.publish.build_and_publish` writes one part for all joints.
@@ -27,7 +27,7 @@ from torquelimits.limits.stream import RUN_COLUMNS, merge_frame_runs
 from torquelimits.package.normalised import part_tables
 
 PART_TABLES = ("grids.parquet", "summary.parquet", "axes.parquet", "frames.parquet", "counts.json",
-               "plot_samples.parquet")
+               "plot_samples.parquet", "anderson_signs.json")
 NORMALISED_PART = "grids_normalised.parquet"
 
 
@@ -57,7 +57,8 @@ def write_part(directory: Path, fitted: Sequence[FittedLimit], coords: pd.DataFr
     tmp.mkdir(parents=True)
     for item in fitted:
         (tmp / item.filename).write_bytes(item.onnx_bytes)
-    dots, normalised = part_tables(fitted, coords, limits, sizes)
+    dots, normalised, signs = part_tables(fitted, coords, limits, sizes)
+    (tmp / "anderson_signs.json").write_text(json.dumps(signs, sort_keys=True) + "\n", encoding="utf-8")
     dots.to_parquet(tmp / "plot_samples.parquet", index=False)
     if normalised is not None:
         normalised.to_parquet(tmp / NORMALISED_PART, index=False)
@@ -85,12 +86,14 @@ class Parts:
     files: list[Path]  # ONNX files, to copy into the package
     plot_samples: pd.DataFrame
     normalised: pd.DataFrame | None  # None when any part has none (no body sizes)
+    signs: dict[str, int]  # Anderson angle sign per public joint name
 
 
 def read_parts(directories: Sequence[Path]) -> Parts:
     """Merge parts, in the given order (the joint-config order of their joints)."""
     grids, summaries, axes, runs, files, dots, normalised = [], [], [], [], [], [], []
     counts: dict[str, int] = {}
+    signs: dict[str, int] = {}
     names: set[str] = set()
     for directory in map(Path, directories):
         missing = [t for t in PART_TABLES if not (directory / t).is_file()]
@@ -103,6 +106,7 @@ def read_parts(directories: Sequence[Path]) -> Parts:
         dots.append(pd.read_parquet(directory / "plot_samples.parquet"))
         if (directory / NORMALISED_PART).is_file():
             normalised.append(pd.read_parquet(directory / NORMALISED_PART))
+        signs.update(json.loads((directory / "anderson_signs.json").read_text(encoding="utf-8")))
         for key, value in json.loads((directory / "counts.json").read_text(encoding="utf-8")).items():
             counts[key] = counts.get(key, 0) + int(value)
         for path in sorted(directory.iterdir()):
@@ -115,7 +119,7 @@ def read_parts(directories: Sequence[Path]) -> Parts:
     return Parts(pd.concat(grids, ignore_index=True), pd.concat(summaries, ignore_index=True),
                  pd.concat(axes, ignore_index=True), merge_frame_runs(pd.concat(runs, ignore_index=True)),
                  counts, files, pd.concat(dots, ignore_index=True),
-                 pd.concat(normalised, ignore_index=True) if len(normalised) == len(dots) else None)
+                 pd.concat(normalised, ignore_index=True) if len(normalised) == len(dots) else None, signs)
 
 
 def fitted_limits(parts: Parts) -> list[FittedLimit]:

@@ -2,7 +2,9 @@
 
 A package lives in ``<models_dir>/<name>/<version>/`` and holds one ONNX file per
 joint, side and limit, ``grids.parquet``, ``samples_summary.parquet``,
-``manifest.json``, ``MODEL_CARD.md`` and one Figure-3-style PNG per joint side.
+``plot_samples.parquet``, ``grids_normalised.parquet`` (when the subjects' body sizes are
+given), ``manifest.json``, ``MODEL_CARD.md`` and one Figure-3-style PNG per joint side
+(docs/conventions.md, "Published package"; read back by :mod:`torquelimits.package.load`).
 
 Publishing is atomic: the package is written into a temporary sibling directory and
 renamed into place.  A version is never overwritten.  If it already exists, its
@@ -96,13 +98,14 @@ def write_package(directory: Path, parts: Parts, *, name: str, version: str, lim
         raise PackageError("body sizes given, but the limits parts were written without them")
     consumer_files, consumer_manifest = write_consumer_files(
         directory, parts.plot_samples, parts.normalised, data_summary(parts.runs),
-        parts.runs[["corpus", "subject"]], subject_sizes)
+        parts.runs[["corpus", "subject"]], subject_sizes, parts.signs)
     reference_body = (consumer_manifest.get("normalisation") or {}).get("reference_body")
     fitted = fitted_limits(parts)
-    plot_files = write_plots(directory, fitted, parts.plot_samples, limits["plots"], reference_body)
+    signs = consumer_manifest["anderson2007"]["signs"]
+    plot_files = write_plots(directory, fitted, parts.plot_samples, limits["plots"], reference_body, signs)
     (directory / "MODEL_CARD.md").write_text(
         model_card(name, version, fitted, data_statistics(parts.runs), limits, full_config, inputs, parts.axes,
-                   reference_body), encoding="utf-8")
+                   reference_body, signs), encoding="utf-8")
     files = sorted([p.name for p in parts.files] + plot_files + consumer_files
                    + ["grids.parquet", "samples_summary.parquet", "MODEL_CARD.md"])
     manifest = {
