@@ -11,16 +11,15 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-import numpy as np
 import pandas as pd
 import yaml
 
 import torquelimits
 from torquelimits.core.config import complete_config
-from torquelimits.limits import grids as lg
 from torquelimits.limits.coordinates import joint_coordinate_table
 from torquelimits.limits.fit import resolve_limits_config
 from torquelimits.package.load import joint_key
+from torquelimits.package.normalised import grid_rule, subject_grid_gaps
 
 
 def main(workdir: Path) -> None:
@@ -35,30 +34,12 @@ def main(workdir: Path) -> None:
         raise SystemExit(f"needs exactly two subjects, found {list(sizes.index)}")
     factor = sizes["total_mass"] * sizes["height"]
     coords, _, _ = joint_coordinate_table(samples, limits_config["joints"], limits_config["qp_status_used"])
-    g = limits_config["grid"]
-    rule = lg.GridRule(angle_bins=g["angle_bins"], velocity_bins=g["velocity_bins"], top_fraction=g["top_fraction"],
-                       count_threshold=g["count_threshold"], top_k=g["top_k"])
-    print(f"subjects: " + ", ".join(f"{s} {r.total_mass:.1f} kg {r.height:.2f} m" for s, r in sizes.iterrows()))
+    gaps = subject_grid_gaps(coords, factor, grid_rule(limits_config["grid"]), package)
+    print("subjects: " + ", ".join(f"{s} {r.total_mass:.1f} kg {r.height:.2f} m" for s, r in sizes.iterrows()))
     print(f"{'joint':<20} {'cells':>5} {'absolute N m':>13} {'normalised N m':>15}")
-    total = {"absolute": 0.0, "normalised": 0.0}
-    first, second = sizes.index
-    for (joint, side), rows in coords.groupby(["model_joint", "side"], sort=False):
-        pooled = package.grid(joint_key(joint, side))
-        own = {}
-        for subject, subject_rows in rows.groupby("subject"):
-            for kind, scale in (("absolute", 1.0), ("normalised", factor.mean() / factor[subject])):
-                own[subject, kind] = lg.build_limit_grid(
-                    subject_rows["angle"].to_numpy(), subject_rows["velocity"].to_numpy(),
-                    subject_rows["torque"].to_numpy() * scale, joint=joint, side=side, kind=pooled.kind, rule=rule,
-                    angle_range=(pooled.angle_edges[0], pooled.angle_edges[-1]),
-                    velocity_range=(pooled.velocity_edges[0], pooled.velocity_edges[-1]))
-        both = ~own[first, "absolute"].filled & ~own[second, "absolute"].filled
-        gap = {kind: float(np.mean([np.abs(own[first, kind].limits[k] - own[second, kind].limits[k])[both].mean()
-                                    for k in own[first, kind].limits])) for kind in total}
-        for kind in total:
-            total[kind] += gap[kind]
-        print(f"{joint_key(joint, side):<20} {int(both.sum()):>5} {gap['absolute']:>13.2f} {gap['normalised']:>15.2f}")
-    print(f"{'sum':<20} {'':>5} {total['absolute']:>13.2f} {total['normalised']:>15.2f}")
+    for gap in gaps.itertuples():
+        print(f"{joint_key(gap.joint, gap.side):<20} {gap.cells:>5} {gap.absolute:>13.2f} {gap.normalised:>15.2f}")
+    print(f"{'sum':<20} {'':>5} {gaps['absolute'].sum():>13.2f} {gaps['normalised'].sum():>15.2f}")
 
 
 if __name__ == "__main__":

@@ -12,6 +12,7 @@ import pytest
 
 from torquelimits.limits import networks as ln
 from torquelimits.package import publish as mp
+from torquelimits.package.integrity import PackageIntegrityError, verify_files
 
 from package_builder import JOINTS, run_limits_script as _run_script, small_limits as _limits, \
     synthetic_samples as _samples, write_inputs
@@ -30,7 +31,7 @@ def test_package_contents_and_hashes(published):
     tmp, _, receipt, package = published
     assert receipt["status"] == "published"
     assert package == tmp / "models" / "synthetic" / "1.0.0"
-    manifest = mp.verify_package(package)
+    manifest = verify_files(package)
     expected_onnx = {"knee_left_flexion.onnx", "knee_left_extension.onnx",
                      "knee_right_flexion.onnx", "knee_right_extension.onnx",
                      "hip_left_magnitude.onnx"}
@@ -94,7 +95,7 @@ def test_identical_rerun_is_a_no_op_and_different_content_is_refused(published):
     with pytest.raises(mp.PackageVersionConflict, match="1.0.0"):
         _run_script(tmp, _limits(tmp / "models", seed=1), "conflict")
     assert (package / "manifest.json").read_bytes() == before
-    mp.verify_package(package)
+    verify_files(package)
     assert [p.name for p in package.parent.iterdir()] == ["1.0.0"]  # no staging left behind
 
 
@@ -114,16 +115,16 @@ def test_verify_detects_tampering(published, tmp_path):
     _, _, _, package = published
     copy = tmp_path / "copy"
     shutil.copytree(package, copy, copy_function=shutil.copyfile)  # published files are read-only
-    mp.verify_package(copy)
+    verify_files(copy)
     data = bytearray((copy / "grids.parquet").read_bytes())
     data[len(data) // 2] ^= 0xFF
     (copy / "grids.parquet").write_bytes(bytes(data))
-    with pytest.raises(mp.PackageIntegrityError, match="grids.parquet"):
-        mp.verify_package(copy)
+    with pytest.raises(PackageIntegrityError, match="grids.parquet"):
+        verify_files(copy)
     shutil.copy(package / "grids.parquet", copy / "grids.parquet")
     (copy / "notes.txt").write_text("extra")
-    with pytest.raises(mp.PackageIntegrityError, match="notes.txt"):
-        mp.verify_package(copy)
+    with pytest.raises(PackageIntegrityError, match="notes.txt"):
+        verify_files(copy)
 
 
 def test_config_errors_are_clear():
@@ -165,4 +166,4 @@ def test_name_and_version_fall_back_to_the_model_config(tmp_path):
     receipt = mp.build_and_publish(samples, manifests, limits,
                                    {"results": str(tmp_path), "model": {"name": "m", "version": "2.0.0"}})
     assert Path(receipt["path"]) == tmp_path / "models" / "m" / "2.0.0"
-    assert mp.verify_package(Path(receipt["path"]))["limits_config"]["package_version"] == "2.0.0"
+    assert verify_files(Path(receipt["path"]))["limits_config"]["package_version"] == "2.0.0"

@@ -14,7 +14,6 @@ import subprocess
 import sys
 from pathlib import Path
 
-import numpy as np
 import pandas as pd
 import pyarrow.parquet as pq
 import pytest
@@ -23,7 +22,7 @@ import yaml
 from torquelimits.core import tables
 from torquelimits.limits.coordinates import parse_joint_config
 from torquelimits.limits.fit import resolve_limits_config
-from torquelimits.package.publish import verify_package
+from torquelimits.package.integrity import verify_files
 
 REPO = Path(__file__).resolve().parents[1]
 SNAKEMAKE = [sys.executable, "-m", "snakemake"]
@@ -52,7 +51,7 @@ def workflow_run(tmp_path_factory):
 def test_workflow_publishes_a_complete_verified_package(workflow_run):
     workdir, config = workflow_run
     package = workdir / "results" / "models" / config["model"]["name"] / config["model"]["version"]
-    manifest = verify_package(package)
+    manifest = verify_files(package)
     assert manifest["version"] == config["model"]["version"]
     grids = pd.read_parquet(package / "grids.parquet")
     specs = parse_joint_config(resolve_limits_config(config["limits"])["joints"])
@@ -94,9 +93,8 @@ def test_normalised_limits_agree_better_across_the_demo_subjects(workflow_run):
     """The two demo subjects (58 kg, 1.62 m and 85 kg, 1.85 m) do the same motions: each one's
     own grids differ less once torques are divided by mass x height (compared at the mean
     mass x height, in N m) than as absolute torques."""
-    from torquelimits.limits import grids as lg
     from torquelimits.limits.coordinates import joint_coordinate_table
-    from torquelimits.package.load import joint_key
+    from torquelimits.package.normalised import grid_rule, subject_grid_gaps
     import torquelimits
 
     workdir, config = workflow_run
@@ -108,27 +106,10 @@ def test_normalised_limits_agree_better_across_the_demo_subjects(workflow_run):
     assert len(sizes) == 2 and sizes["total_mass"].max() > 1.3 * sizes["total_mass"].min()
     factor = sizes["total_mass"] * sizes["height"]
     coords, _, _ = joint_coordinate_table(samples, limits_config["joints"], limits_config["qp_status_used"])
-    g = limits_config["grid"]
-    rule = lg.GridRule(angle_bins=g["angle_bins"], velocity_bins=g["velocity_bins"], top_fraction=g["top_fraction"],
-                       count_threshold=g["count_threshold"], top_k=g["top_k"])
-    total = {"absolute": 0.0, "normalised": 0.0}
-    for (joint, side), rows in coords.groupby(["model_joint", "side"]):
-        pooled = package.grid(joint_key(joint, side))
-        own = {}
-        for subject, subject_rows in rows.groupby("subject"):
-            for kind, scale in (("absolute", 1.0), ("normalised", factor.mean() / factor[subject])):
-                own[subject, kind] = lg.build_limit_grid(
-                    subject_rows["angle"].to_numpy(), subject_rows["velocity"].to_numpy(),
-                    subject_rows["torque"].to_numpy() * scale, joint=joint, side=side, kind=pooled.kind, rule=rule,
-                    angle_range=(pooled.angle_edges[0], pooled.angle_edges[-1]),
-                    velocity_range=(pooled.velocity_edges[0], pooled.velocity_edges[-1]))
-        first, second = sizes.index
-        both = ~own[first, "absolute"].filled & ~own[second, "absolute"].filled
-        gap = {kind: np.mean([np.abs(own[first, kind].limits[limit] - own[second, kind].limits[limit])[both].mean()
-                              for limit in own[first, kind].limits]) for kind in total}
-        assert gap["normalised"] < gap["absolute"], (joint, side, gap)
-        for kind in total:
-            total[kind] += gap[kind]
+    gaps = subject_grid_gaps(coords, factor, grid_rule(limits_config["grid"]), package)
+    for gap in gaps.to_dict(orient="records"):
+        assert gap["normalised"] < gap["absolute"], gap
+    total = gaps[["absolute", "normalised"]].sum().to_dict()
     assert total["normalised"] < 0.5 * total["absolute"], total
 
 
@@ -160,7 +141,7 @@ def test_report_is_self_contained_and_shows_every_figure_in_a_browser(workflow_r
     assert found["categories"] == ["1 Corpus", "2 Body models", "3 Dynamics quality", "4 Limit surfaces", "5 Package"]
     shown = {item["name"].split("/")[-1]: item for items in found["results"].values() for item in items}
     package = workdir / "results" / "models" / config["model"]["name"] / config["model"]["version"]
-    figures = [name for name in verify_package(package)["files"] if name.endswith(".png")]
+    figures = [name for name in verify_files(package)["files"] if name.endswith(".png")]
     subjects = pd.read_parquet(workdir / "results" / "demo" / "body" / "segments.parquet")["subject"].unique()
     for name in figures + [f"{s}.png" for s in subjects] + ["dynamics_quality.png"]:
         assert name in shown, f"{name} not in the report"

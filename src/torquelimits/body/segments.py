@@ -32,6 +32,7 @@ from torquelimits.core.config import config_section
 from torquelimits.body.planes import anatomical_cuts
 from torquelimits.core.canonical import CANONICAL_JOINTS, carrier, side_of
 from torquelimits.core.motion import Skeleton, rest_pose
+from torquelimits.ingest.retarget import smallest_rotation
 
 #: Keyword defaults: the config schema's ``body`` section (density kg/m³, voxel_size m).
 _BODY = config_section("body")
@@ -210,24 +211,6 @@ def segment_mass_properties(mesh: BodyMesh, density: float = _BODY["density"],
     return props, factor
 
 
-def _rotation_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Smallest rotation matrix taking direction ``a`` to direction ``b`` (both (3,))."""
-    a = a / np.linalg.norm(a)
-    b = b / np.linalg.norm(b)
-    axis = np.cross(a, b)
-    s, c = np.linalg.norm(axis), float(a @ b)
-    if s < 1e-12:
-        if c > 0:
-            return np.eye(3)
-        # Antiparallel: turn half a revolution about any axis perpendicular to a.
-        perp = np.cross(a, [1.0, 0.0, 0.0] if abs(a[0]) < 0.9 else [0.0, 1.0, 0.0])
-        perp /= np.linalg.norm(perp)
-        return 2 * np.outer(perp, perp) - np.eye(3)
-    k = axis / s
-    kx = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
-    return np.eye(3) + s * kx + (1 - c) * kx @ kx
-
-
 def _check_map(mesh: BodyMesh, skeleton: Skeleton, segment_map: Mapping[str, Sequence[str]]) -> None:
     for name in skeleton.names:
         if name not in segment_map:
@@ -380,7 +363,7 @@ def build_body_model(
                 v_mesh[2] = v_skel[2] = 0.0
             mesh_length, skeleton_length = float(np.linalg.norm(v_mesh)), float(np.linalg.norm(v_skel))
             if min(mesh_length, skeleton_length) >= min_bone_length:
-                align = _rotation_between(v_mesh, v_skel)
+                align = smallest_rotation(v_mesh, v_skel)
                 angle = float(np.degrees(np.arccos(np.clip((np.trace(align) - 1) / 2, -1, 1))))
                 # A ratio beyond max_stretch means the rigs disagree on where the joint is
                 # (e.g. CMU's 4 cm finger bone), not that the limb is that long: clip it.

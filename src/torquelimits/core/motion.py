@@ -7,6 +7,7 @@ scalar-last ``(x, y, z, w)`` order, local rotations relative to the parent segme
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -154,6 +155,34 @@ def segment_tips(skeleton: Skeleton, positions: np.ndarray, orientations: np.nda
     has_children = np.isin(np.arange(skeleton.n_joints), skeleton.parents)
     tips[:, has_children] = np.nan
     return tips
+
+
+def file_motion(path: Path, skeleton: Skeleton, root_position: np.ndarray, rotations: np.ndarray,
+                frame_rate: float, clip_id: str | None, subject: str | None, default_subject: str,
+                meta: dict) -> Motion:
+    """The Motion a reader returns for the file ``path``.
+
+    Parameters
+    ----------
+    path : Path, the file read (becomes ``source``)
+    skeleton : Skeleton with J joints
+    root_position : (T, 3) float, m, world frame (Z up)
+    rotations : (T, J, 4) float, local unit quaternions (x, y, z, w)
+    frame_rate : float, Hz
+    clip_id, subject : str or None, the caller's ids; None: the file stem and ``default_subject``
+    default_subject : str, the reader's subject convention for this file
+    meta : dict, reader-specific facts about the clip
+    """
+    return Motion(
+        skeleton=skeleton,
+        root_position=root_position,
+        rotations=rotations,
+        frame_rate=float(frame_rate),
+        clip_id=clip_id if clip_id is not None else path.stem,
+        subject=subject if subject is not None else default_subject,
+        source=str(path),
+        meta=meta,
+    )
 
 
 def identity_rotations(n_frames: int, n_joints: int) -> np.ndarray:

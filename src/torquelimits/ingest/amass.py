@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from torquelimits.core.motion import Motion, MotionError, Skeleton
+from torquelimits.core.motion import Motion, MotionError, Skeleton, file_motion
 from torquelimits.ingest.smpl_model import SMPL_JOINTS, SMPLModelError, load_smpl_model
 
 #: Pose columns of the full ``poses`` array per model family: (family, joints).
@@ -134,16 +134,9 @@ def read_amass(
     names = tuple(model.get("joint_names", [SMPL_JOINTS[j] if j < len(SMPL_JOINTS) else f"joint{j:02d}"
                                             for j in range(n_joints)]))
     skeleton = Skeleton(names, parents, offsets @ c.T, _leaf_tips(model, joints, parents) @ c.T)
-    return Motion(
-        skeleton=skeleton,
-        root_position=trans + joints[0],
-        rotations=rotations,
-        frame_rate=frame_rate,
-        clip_id=clip_id if clip_id is not None else path.stem,
-        subject=subject if subject is not None else path.parent.name,
-        source=str(path),
-        meta={"gender": str(np.asarray(clip.get("gender", ""))), "betas": np.asarray(clip["betas"])},
-    )
+    return file_motion(path, skeleton, trans + joints[0], rotations, frame_rate, clip_id, subject,
+                       default_subject=path.parent.name,
+                       meta={"gender": str(np.asarray(clip.get("gender", ""))), "betas": np.asarray(clip["betas"])})
 
 
 def _leaf_tips(model: dict[str, np.ndarray], joints: np.ndarray, parents: np.ndarray) -> np.ndarray:

@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from torquelimits.core.motion import Motion, MotionError, Skeleton
+from torquelimits.core.motion import Motion, MotionError, Skeleton, file_motion, identity_rotations
 from torquelimits.core.rotations import quaternion_conjugate, quaternion_multiply
 from torquelimits.ingest.bvh import UP_AXIS_TO_Z, euler_to_quaternions
 
@@ -234,8 +234,7 @@ def read_asf_amc(
     skeleton, info = read_asf(skeleton_path)
     values = _read_amc(path, skeleton.names, info["dofs"])
     n_frames = len(next(iter(values.values())))
-    rotations = np.zeros((n_frames, skeleton.n_joints, 4))
-    rotations[..., 3] = 1.0
+    rotations = identity_rotations(n_frames, skeleton.n_joints)
     root_position = np.zeros((n_frames, 3))
     for j, (name, dof) in enumerate(zip(skeleton.names, info["dofs"])):
         if not dof:
@@ -259,9 +258,6 @@ def read_asf_amc(
     c = Rotation.from_matrix(up).as_quat()
     rotations = quaternion_multiply(quaternion_multiply(c, rotations), quaternion_conjugate(c))
     skeleton = Skeleton(skeleton.names, skeleton.parents, skeleton.offsets @ up.T, skeleton.end_offsets @ up.T)
-    stem = path.stem
-    return Motion(skeleton, root_position @ up.T, rotations,
-                  float(frame_rate) if frame_rate else AMC_DEFAULT_FRAME_RATE,
-                  clip_id=clip_id if clip_id is not None else stem,
-                  subject=subject if subject is not None else stem.split("_")[0], source=str(path),
-                  meta={"skeleton_file": str(skeleton_path)})
+    return file_motion(path, skeleton, root_position @ up.T, rotations,
+                       frame_rate if frame_rate else AMC_DEFAULT_FRAME_RATE, clip_id, subject,
+                       default_subject=path.stem.split("_")[0], meta={"skeleton_file": str(skeleton_path)})

@@ -25,7 +25,7 @@ import pandas as pd
 from scipy.spatial.transform import Rotation
 
 from torquelimits.core.rotations import quaternion_conjugate, quaternion_multiply
-from torquelimits.core.motion import Motion, MotionError, Skeleton
+from torquelimits.core.motion import Motion, MotionError, Skeleton, file_motion, identity_rotations
 
 #: World rotations taking a file's up axis onto +Z (Y-up: +90° about X maps y -> z).
 UP_AXIS_TO_Z = {
@@ -274,8 +274,7 @@ def read_bvh(
     n_frames, n_joints = data.shape[0], len(joints)
     offsets = np.array([j.offset for j in joints]) * length_unit
     root_position = np.tile(offsets[0], (n_frames, 1))
-    rotations = np.zeros((n_frames, n_joints, 4))
-    rotations[..., 3] = 1.0
+    rotations = identity_rotations(n_frames, n_joints)
     column = 0
     for k, joint in enumerate(joints):
         cols = {name: column + n for n, name in enumerate(joint.channels)}
@@ -312,17 +311,8 @@ def read_bvh(
     if drop:
         rotations, root_position = rotations[1:], root_position[1:]
     skeleton = Skeleton(tuple(j.name for j in joints), np.array([j.parent for j in joints]), offsets, end_offsets)
-    stem = path.stem
-    return Motion(
-        skeleton=skeleton,
-        root_position=root_position,
-        rotations=rotations,
-        frame_rate=float(frame_rate),
-        clip_id=clip_id if clip_id is not None else stem,
-        subject=subject if subject is not None else stem.split("_")[0],
-        source=str(path),
-        meta={"dropped_reference_frame": drop},
-    )
+    return file_motion(path, skeleton, root_position, rotations, frame_rate, clip_id, subject,
+                       default_subject=path.stem.split("_")[0], meta={"dropped_reference_frame": drop})
 
 
 def write_bvh(

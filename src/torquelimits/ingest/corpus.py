@@ -45,17 +45,18 @@ def corpus_config_problems(corpora: list[Mapping[str, Any]], generated: Iterable
     corpus): they and the files in them may not exist yet.
     """
     made = [Path(p).resolve() for p in generated]
+    corpora = [corpus_config(c) for c in corpora]
     names = [c["name"] for c in corpora]
     problems = [f"corpora: the name {n!r} is used by {names.count(n)} corpora; names must be unique"
                 for n in sorted({n for n in names if names.count(n) > 1})]
     for i, c in enumerate(corpora):
         where = f"corpora[{i}] ({c['name']})"
         will_exist = Path(c["path"]).resolve() in made
-        if c["format"] == "amass" and not c.get("body_model"):
+        if c["format"] == "amass" and not c["body_model"]:
             problems.append(f"{where}: format amass needs body_model (an SMPL-family model file)")
         elif c["format"] == "amass" and not Path(c["body_model"]).is_file():
             problems.append(f"{where}: body_model {c['body_model']} does not exist")
-        subjects = c.get("subjects")
+        subjects = c["subjects"]
         if subjects and not Path(subjects).is_file() and not (will_exist and Path(subjects).resolve().parent in made):
             problems.append(f"{where}: subjects table {subjects} does not exist")
         if not will_exist and not Path(c["path"]).is_dir():

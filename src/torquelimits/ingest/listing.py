@@ -69,10 +69,11 @@ def file_sha256(path: str | Path) -> str:
 def clip_sources(path: Path, corpus: Mapping[str, Any]) -> list[Path]:
     """The files a clip is read from: the clip file, and for ``asf`` corpora its skeleton file
     (the corpus's ``skeleton``, else ``<subject>.asf`` beside the clip, else the only ``.asf``
-    there, as :func:`torquelimits.ingest.asf.read_asf_amc` finds it)."""
+    there, as :func:`torquelimits.ingest.asf.read_asf_amc` finds it). ``corpus`` is an entry
+    completed by :func:`torquelimits.core.config.corpus_config`."""
     if corpus["format"] != "asf":
         return [path]
-    if corpus.get("skeleton"):
+    if corpus["skeleton"]:
         return [path, Path(corpus["skeleton"])]
     guess = path.with_name(path.stem.split("_")[0] + ".asf")
     found = [guess] if guess.is_file() else sorted(path.parent.glob("*.asf"))
@@ -255,8 +256,9 @@ def body_stamp_text(walk: Iterable[tuple[str, str, str]], subjects_sha256: str =
 
 
 def subjects_sha256(corpus: Mapping[str, Any]) -> str:
-    """SHA-256 of the corpus's subjects table, empty without one (or when it is absent)."""
-    path = corpus.get("subjects")
+    """SHA-256 of the corpus's subjects table, empty without one (or when it is absent);
+    ``corpus`` is an entry completed by :func:`torquelimits.core.config.corpus_config`."""
+    path = corpus["subjects"]
     return file_sha256(path) if path and Path(path).is_file() else ""
 
 
@@ -313,6 +315,7 @@ def write_stamps(corpus: Mapping[str, Any], results: str | Path, only: str | int
     results : the workflow's results folder
     only : a shard number or ``"body"``: refresh that stamp only (default: all)
     """
+    corpus = corpus_config(corpus)
     paths = listing_paths(results, corpus)
     clips = list_corpus(corpus, cache=paths["files"])
     written = []

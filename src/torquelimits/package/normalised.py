@@ -16,7 +16,7 @@ import pandas as pd
 from torquelimits.limits import grids as lg
 from torquelimits.limits.fit import FittedLimit
 from torquelimits.package import anderson2007
-from torquelimits.package.load import NORMALISED_GRIDS, NORMALISED_UNIT, joint_key
+from torquelimits.package.load import NORMALISED_GRIDS, NORMALISED_UNIT, TorqueLimits, joint_key
 
 PLOT_SAMPLES = "plot_samples.parquet"
 SIZE_COLUMNS = ("corpus", "subject", "mass_kg", "height_m")
@@ -65,6 +65,54 @@ def _size_factor(coords: pd.DataFrame, sizes: pd.DataFrame) -> np.ndarray:
     return factor
 
 
+def grid_rule(grid_config: Mapping[str, Any]) -> lg.GridRule:
+    """The binning rule of a resolved ``limits.grid`` config section."""
+    return lg.GridRule(angle_bins=grid_config["angle_bins"], velocity_bins=grid_config["velocity_bins"],
+                       top_fraction=grid_config["top_fraction"],
+                       count_threshold=grid_config["count_threshold"], top_k=grid_config["top_k"])
+
+
+def subject_grid_gaps(coords: pd.DataFrame, size_factor: pd.Series, rule: lg.GridRule,
+                      package: TorqueLimits) -> pd.DataFrame:
+    """How far two subjects' own limit grids lie apart, from absolute and from normalised torques.
+
+    Each subject's grids are built on the package's cells with ``rule``, once from its absolute
+    torques and once from torque / (mass x height) rescaled to the mean mass x height.
+
+    Parameters
+    ----------
+    coords : DataFrame, joint coordinate table (``model_joint``, ``side``, ``subject``,
+        ``angle`` rad, ``velocity`` rad/s, ``torque`` N m) of exactly two subjects
+    size_factor : Series, mass x height (kg m) indexed by subject, the two subjects in order
+    rule : GridRule
+    package : TorqueLimits, the loaded package whose grids give the cells
+
+    Returns
+    -------
+    DataFrame
+        One row per joint side (in ``coords`` order): ``joint``, ``side``, ``cells`` (filled by
+        both subjects), ``absolute`` and ``normalised`` (mean |subject 1 - subject 2| over those
+        cells and over the grid's limits, N m).
+    """
+    first, second = size_factor.index
+    rows_out = []
+    for (joint, side), rows in coords.groupby(["model_joint", "side"], sort=False):
+        pooled = package.grid(joint_key(joint, side))
+        own = {}
+        for subject, subject_rows in rows.groupby("subject"):
+            for kind, scale in (("absolute", 1.0), ("normalised", size_factor.mean() / size_factor[subject])):
+                own[subject, kind] = lg.build_limit_grid(
+                    subject_rows["angle"].to_numpy(), subject_rows["velocity"].to_numpy(),
+                    subject_rows["torque"].to_numpy() * scale, joint=joint, side=side, kind=pooled.kind, rule=rule,
+                    angle_range=(pooled.angle_edges[0], pooled.angle_edges[-1]),
+                    velocity_range=(pooled.velocity_edges[0], pooled.velocity_edges[-1]))
+        both = ~own[first, "absolute"].filled & ~own[second, "absolute"].filled
+        gap = {kind: float(np.mean([np.abs(own[first, kind].limits[k] - own[second, kind].limits[k])[both].mean()
+                                    for k in own[first, kind].limits])) for kind in ("absolute", "normalised")}
+        rows_out.append({"joint": joint, "side": side, "cells": int(both.sum()), **gap})
+    return pd.DataFrame(rows_out, columns=["joint", "side", "cells", "absolute", "normalised"])
+
+
 def normalised_grid_table(fitted: Sequence[FittedLimit], coords: pd.DataFrame,
                           sizes: pd.DataFrame, grid_config: Mapping[str, Any]) -> pd.DataFrame:
     """Grids of torque / (mass x height), same cells and rule as the absolute ones.
@@ -74,9 +122,7 @@ def normalised_grid_table(fitted: Sequence[FittedLimit], coords: pd.DataFrame,
     DataFrame
         ``grids.parquet`` schema, ``value`` in N m/(kg m).
     """
-    rule = lg.GridRule(angle_bins=grid_config["angle_bins"], velocity_bins=grid_config["velocity_bins"],
-                       top_fraction=grid_config["top_fraction"],
-                       count_threshold=grid_config["count_threshold"], top_k=grid_config["top_k"])
+    rule = grid_rule(grid_config)
     factor = _size_factor(coords, sizes)
     tables, seen = [], set()
     for item in fitted:

@@ -36,7 +36,7 @@ from torquelimits.limits import grids as lg
 from torquelimits.limits.fit import FittedLimit, fit_limit_models, resolve_limits_config
 from torquelimits.package.card import model_card, write_plots
 from torquelimits.core.config import complete_config
-from torquelimits.package.integrity import PackageIntegrityError, file_sha256, verify_files
+from torquelimits.package.integrity import file_sha256, verify_files
 from torquelimits.package.normalised import write_consumer_files
 from torquelimits.package.provenance import (content_config, corpus_content_hash, git_state, library_versions,
                                              to_jsonable)
@@ -152,26 +152,6 @@ def package_identity(manifest: Mapping[str, Any]) -> dict[str, Any]:
     return {k: v for k, v in manifest.items() if k not in IDENTITY_EXCLUDED}
 
 
-def verify_package(directory: Path) -> dict[str, Any]:
-    """Check every file of a package against its manifest hashes.
-
-    Parameters
-    ----------
-    directory : Path
-
-    Returns
-    -------
-    dict
-        The manifest.
-
-    Raises
-    ------
-    PackageIntegrityError
-        Missing manifest, missing or extra files, or a hash mismatch.
-    """
-    return verify_files(directory)
-
-
 def publish_directory(staging: Path, destination: Path) -> str:
     """Move a fully written package into place, never overwriting a version.
 
@@ -194,7 +174,7 @@ def publish_directory(staging: Path, destination: Path) -> str:
         The version exists with different content (``staging`` is removed).
     """
     staging, destination = Path(staging), Path(destination)
-    new_manifest = verify_package(staging)
+    new_manifest = verify_files(staging)
     try:
         os.rename(staging, destination)  # atomic; fails if destination exists and is not empty
         make_read_only(destination)
@@ -203,7 +183,7 @@ def publish_directory(staging: Path, destination: Path) -> str:
         if not destination.exists():
             raise
     try:
-        old_manifest = verify_package(destination)
+        old_manifest = verify_files(destination)
         if package_identity(old_manifest) != package_identity(new_manifest):
             changed = sorted(k for k in set(old_manifest) | set(new_manifest)
                              if k not in IDENTITY_EXCLUDED
@@ -276,7 +256,7 @@ def build_and_publish(samples: pd.DataFrame, corpus_manifests: Sequence[pd.DataF
         status = publish_directory(staging, destination)
     finally:
         shutil.rmtree(staging, ignore_errors=True)
-    verify_package(destination)
+    verify_files(destination)
     return {"name": name, "version": version, "path": str(destination), "status": status,
             "manifest_sha256": file_sha256(destination / "manifest.json"),
             "corpus_sha256": inputs["corpus_sha256"]}
@@ -331,7 +311,7 @@ def prepare_publish(destination: Path, identity: Mapping[str, Any]) -> Path:
     """
     destination = Path(destination)
     if destination.exists():
-        old = package_identity(verify_package(destination))
+        old = package_identity(verify_files(destination))
         new = package_identity(json.loads(json.dumps(to_jsonable(dict(identity)))))
         changed = sorted(k for k in new if old.get(k) != new[k])
         if changed:
