@@ -142,41 +142,30 @@ def test_non_bvh_file_says_not_a_bvh_file(tmp_path, content):
         read_bvh(path)
 
 
-def test_wrong_channel_count_is_named(tmp_path):
-    good = tmp_path / "good.bvh"
-    write_bvh(small_motion(), good)
-    lines = good.read_text().splitlines()
+def _extra_value_in_last_frame(text: str) -> str:
+    lines = text.splitlines()
     lines[-1] += " 0.5"
-    with pytest.raises(BVHError, match="bad.bvh: wrong channel count"):
-        read_bvh(_write_text(tmp_path, "\n".join(lines)))
+    return "\n".join(lines)
 
 
-def test_broken_hierarchy_is_named(tmp_path):
-    good = tmp_path / "good.bvh"
-    write_bvh(small_motion(), good)
-    text = good.read_text().replace("OFFSET", "OFSET", 1)
-    with pytest.raises(BVHError, match="bad.bvh: broken hierarchy: expected 'OFFSET'"):
-        read_bvh(_write_text(tmp_path, text))
-    text = good.read_text().replace("}\nMOTION", "MOTION")
-    with pytest.raises(BVHError, match="unclosed joint block"):
-        read_bvh(_write_text(tmp_path, text, "b2.bvh"))
-
-
-def test_non_numeric_values_are_named(tmp_path):
-    good = tmp_path / "good.bvh"
-    write_bvh(small_motion(), good)
-    text = good.read_text().replace("\n0.", "\nabc 0.", 1)
-    with pytest.raises(BVHError, match="bad.bvh: non-numeric values in the MOTION block"):
-        read_bvh(_write_text(tmp_path, text))
-
-
-def test_nan_values_are_named(tmp_path):
-    good = tmp_path / "good.bvh"
-    write_bvh(small_motion(), good)
-    lines = good.read_text().splitlines()
+def _nan_in_a_frame(text: str) -> str:
+    lines = text.splitlines()
     lines[-3] = lines[-3].replace(lines[-3].split()[4], "nan", 1)
-    with pytest.raises(BVHError, match="bad.bvh: MOTION block contains NaN"):
-        read_bvh(_write_text(tmp_path, "\n".join(lines)))
+    return "\n".join(lines)
+
+
+@pytest.mark.parametrize("corrupt,message", [
+    (_extra_value_in_last_frame, "bad.bvh: wrong channel count"),
+    (lambda text: text.replace("OFFSET", "OFSET", 1), "bad.bvh: broken hierarchy: expected 'OFFSET'"),
+    (lambda text: text.replace("}\nMOTION", "MOTION"), "unclosed joint block"),
+    (lambda text: text.replace("\n0.", "\nabc 0.", 1), "bad.bvh: non-numeric values in the MOTION block"),
+    (_nan_in_a_frame, "bad.bvh: MOTION block contains NaN"),
+], ids=["channel_count", "hierarchy_keyword", "unclosed_joint", "non_numeric", "nan"])
+def test_corrupt_file_is_named(tmp_path, corrupt, message):
+    good = tmp_path / "good.bvh"
+    write_bvh(small_motion(), good)
+    with pytest.raises(BVHError, match=message):
+        read_bvh(_write_text(tmp_path, corrupt(good.read_text())))
 
 
 @pytest.mark.parametrize("n_frames", [0, 1, 2])

@@ -250,17 +250,25 @@ def _is_descendant(parents: np.ndarray, k: int, j: int) -> bool:
     return False
 
 
+def _cmu_model_under_point_forces(seed: int, n_frames: int, bodies: np.ndarray, force_scale: float):
+    """A random model on the CMU tree, random kinematics and random world point forces (N) at
+    random points (m) on ``bodies``: (model, kin, forces, points, RNEA without, RNEA with them)."""
+    rng = np.random.default_rng(seed)
+    model = _random_model(rng, CMU_PARENTS)
+    kin = _random_kinematics(rng, n_frames, CMU_PARENTS.size)
+    forces = rng.normal(scale=force_scale, size=(n_frames, bodies.size, 3))
+    points = rng.normal(size=(n_frames, bodies.size, 3))
+    free = rnea(CMU_PARENTS, *model, kin, G)
+    loaded = rnea(CMU_PARENTS, *model, kin, G, forces, points, bodies)
+    return model, kin, forces, points, free, loaded
+
+
 def test_external_force_convention_matches_contact_qp_mapping() -> None:
     """A ground force f at world point p removes exactly (f, (p - p_root) x f) from the root wrench."""
-    rng = np.random.default_rng(17)
     parents = CMU_PARENTS
-    offsets, mass, com, inertia = _random_model(rng, parents)
-    kin = _random_kinematics(rng, 8, parents.size)
-    forces = rng.normal(scale=200.0, size=(8, 3, 3))
-    points = rng.normal(size=(8, 3, 3))
-    bodies = np.array([4, 9, 4])
-    free = rnea(parents, offsets, mass, com, inertia, kin, G).root_wrench
-    loaded = rnea(parents, offsets, mass, com, inertia, kin, G, forces, points, bodies).root_wrench
+    (offsets, mass, com, inertia), kin, forces, points, free, loaded = _cmu_model_under_point_forces(
+        17, 8, np.array([4, 9, 4]), 200.0)
+    free, loaded = free.root_wrench, loaded.root_wrench
     supplied = np.concatenate(
         [forces.sum(1), np.cross(points - kin.root_position[:, None], forces).sum(1)], axis=1
     )
@@ -352,16 +360,9 @@ def test_external_pass_alone_is_the_difference_of_two_rnea_calls() -> None:
     """rnea(f) = rnea() - external_generalized_forces(f): the cheap second pass for the contact QP."""
     from torquelimits.dynamics.rnea import external_generalized_forces
 
-    rng = np.random.default_rng(19)
-    parents = CMU_PARENTS
-    offsets, mass, com, inertia = _random_model(rng, parents)
-    kin = _random_kinematics(rng, 7, parents.size)
-    forces = rng.normal(scale=300.0, size=(7, 5, 3))
-    points = rng.normal(size=(7, 5, 3))
     bodies = np.array([4, 5, 9, 10, 22])
-    free = rnea(parents, offsets, mass, com, inertia, kin, G)
-    loaded = rnea(parents, offsets, mass, com, inertia, kin, G, forces, points, bodies)
-    supplied = external_generalized_forces(parents, offsets, kin, forces, points, bodies)
+    (offsets, _, _, _), kin, forces, points, free, loaded = _cmu_model_under_point_forces(19, 7, bodies, 300.0)
+    supplied = external_generalized_forces(CMU_PARENTS, offsets, kin, forces, points, bodies)
     for name in ("root_wrench", "joint_forces", "joint_torques"):
         expected = getattr(free, name) - getattr(loaded, name)
         np.testing.assert_allclose(getattr(supplied, name), expected, rtol=1e-10, atol=1e-10 * np.abs(expected).max())
