@@ -41,7 +41,7 @@ from torquelimits.limits import coordinates as jc
 from torquelimits.limits.fit import fit_limit_models, resolve_limits_config
 from torquelimits.limits.stream import frame_runs
 from torquelimits.package.card import model_card, write_plots
-from torquelimits.package.integrity import PackageIntegrityError, file_sha256, verify_files
+from torquelimits.package.integrity import file_sha256, verify_files
 from torquelimits.package.normalised import write_consumer_files
 from torquelimits.package.parts import Parts, data_statistics, data_summary, fitted_limits, read_parts, write_part
 from torquelimits.package.provenance import (content_config, corpus_content_hash, git_state, library_versions,
@@ -151,26 +151,6 @@ def package_identity(manifest: Mapping[str, Any]) -> dict[str, Any]:
     return {k: v for k, v in manifest.items() if k not in IDENTITY_EXCLUDED}
 
 
-def verify_package(directory: Path) -> dict[str, Any]:
-    """Check every file of a package against its manifest hashes.
-
-    Parameters
-    ----------
-    directory : Path
-
-    Returns
-    -------
-    dict
-        The manifest.
-
-    Raises
-    ------
-    PackageIntegrityError
-        Missing manifest, missing or extra files, or a hash mismatch.
-    """
-    return verify_files(directory)
-
-
 def publish_directory(staging: Path, destination: Path) -> str:
     """Move a fully written package into place, never overwriting a version.
 
@@ -193,7 +173,7 @@ def publish_directory(staging: Path, destination: Path) -> str:
         The version exists with different content (``staging`` is removed).
     """
     staging, destination = Path(staging), Path(destination)
-    new_manifest = verify_package(staging)
+    new_manifest = verify_files(staging)
     try:
         os.rename(staging, destination)  # atomic; fails if destination exists and is not empty
         make_read_only(destination)
@@ -202,7 +182,7 @@ def publish_directory(staging: Path, destination: Path) -> str:
         if not destination.exists():
             raise
     try:
-        old_manifest = verify_package(destination)
+        old_manifest = verify_files(destination)
         if package_identity(old_manifest) != package_identity(new_manifest):
             changed = sorted(k for k in set(old_manifest) | set(new_manifest)
                              if k not in IDENTITY_EXCLUDED
@@ -287,7 +267,7 @@ def publish_parts(part_dirs: Sequence[Path], corpus_manifests: Sequence[pd.DataF
         status = publish_directory(staging, target.destination)
     finally:
         shutil.rmtree(staging, ignore_errors=True)
-    verify_package(target.destination)
+    verify_files(target.destination)
     return {"name": target.name, "version": target.version, "path": str(target.destination), "status": status,
             "manifest_sha256": file_sha256(target.destination / "manifest.json"),
             "corpus_sha256": target.inputs["corpus_sha256"]}
@@ -402,7 +382,7 @@ def prepare_publish(destination: Path, identity: Mapping[str, Any]) -> Path:
     """
     destination = Path(destination)
     if destination.exists():
-        old = package_identity(verify_package(destination))
+        old = package_identity(verify_files(destination))
         new = package_identity(json.loads(json.dumps(to_jsonable(dict(identity)))))
         changed = sorted(k for k in new if old.get(k) != new[k])
         if changed:
