@@ -181,6 +181,19 @@ def test_listing_files_change_only_with_their_clips(corpus, tmp_path):
     assert "sub/deeper/07_99" in [r["clip_id"] for r in read_shard_stamp(paths["shards"][new_shard])]
 
 
+def test_listing_jobs_leave_the_shared_hash_cache_to_the_start_up(corpus, tmp_path):
+    """The listing jobs of one corpus run side by side; a job that rewrote the shared hash
+    cache removed another's temporary file (FileNotFoundError in the workflow). Only the
+    start-up listing (one process) writes it; a job's own stamp is still written."""
+    results = tmp_path / "results"
+    paths = listing_paths(results, corpus)
+    assert write_stamps(corpus, results, only=0) == [paths["shards"][0]]
+    assert write_stamps(corpus, results, only="body") == [paths["body"]]
+    assert not paths["files"].exists()
+    write_stamps(corpus, results)
+    assert paths["files"].is_file()
+
+
 def test_body_listing_follows_rejected_first_clips(corpus, tmp_path):
     """Subject 09's first clip is rejected, so its body is built on the next one: an edit of
     that one changes the body listing once the body stage has recorded the rejection."""

@@ -18,10 +18,12 @@ if CONFIG_PROBLEMS:
 CORPORA = {c["name"]: corpus_config(c) for c in config["corpora"]}
 # List every corpus that exists now (the generated demo corpus is listed once it exists):
 # stat every clip, hash the changed ones, rewrite a shard's listing only when it changed, so
-# that exactly the shards with changed clips rerun.
-for _corpus in CORPORA.values():
-    if Path(_corpus["path"]).is_dir():
-        write_stamps(_corpus, RESULTS)
+# that exactly the shards with changed clips rerun. Only the main Snakemake process does this:
+# jobs run by an executor (cluster, subprocess) parse this file too, side by side.
+if workflow.is_main_process:
+    for _corpus in CORPORA.values():
+        if Path(_corpus["path"]).is_dir():
+            write_stamps(_corpus, RESULTS)
 
 
 wildcard_constraints:

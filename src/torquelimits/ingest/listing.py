@@ -159,14 +159,17 @@ def read_files_table(path: Path) -> dict[str, tuple[int, int, str]]:
     return table
 
 
-def list_corpus(corpus: Mapping[str, Any], cache: Path | None = None) -> list[ClipFile]:
+def list_corpus(corpus: Mapping[str, Any], cache: Path | None = None,
+                update_cache: bool = True) -> list[ClipFile]:
     """Every clip file of a corpus with its hash, shard and duplicate status, by clip id.
 
     Parameters
     ----------
     corpus : corpus config entry (``path``, ``format``, ``shards``)
     cache : ``files.tsv`` of an earlier listing: files whose size and mtime are unchanged
-        keep their hash instead of being read again; rewritten when the listing changed.
+        keep their hash instead of being read again.
+    update_cache : rewrite ``cache`` when the listing changed. Only one process may do so
+        (the workflow's start-up); jobs that run side by side only read it.
     """
     corpus = corpus_config(corpus)
     root = Path(corpus["path"])
@@ -192,7 +195,7 @@ def list_corpus(corpus: Mapping[str, Any], cache: Path | None = None) -> list[Cl
         clip_id, subject = clip_identity(rel, fmt)
         clips.append(ClipFile(clip_id, subject, rel, size, mtime, sha, clip_shard(clip_id, int(corpus["shards"]))))
         rows.append(f"{rel}\t{size}\t{mtime}\t{sha}\n")
-    if cache is not None:
+    if cache is not None and update_cache:
         text = FILES_HEADER + "".join(rows)
         if not cache.is_file() or cache.read_text(encoding="utf-8") != text:
             write_text(cache, text)
@@ -317,7 +320,9 @@ def write_stamps(corpus: Mapping[str, Any], results: str | Path, only: str | int
     """
     corpus = corpus_config(corpus)
     paths = listing_paths(results, corpus)
-    clips = list_corpus(corpus, cache=paths["files"])
+    # The listing jobs of one corpus run side by side: only the start-up (only=None) writes
+    # the shared hash cache, so no job removes another's temporary file.
+    clips = list_corpus(corpus, cache=paths["files"], update_cache=only is None)
     written = []
     for k, (stamp, record) in enumerate(zip(paths["shards"], paths["shard_records"])):
         if only is not None and only != k:
