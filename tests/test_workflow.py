@@ -89,7 +89,7 @@ def test_cluster_generic_executor_reproduces_the_local_run(workflow_run, tmp_pat
     rules = [line.split(".")[1] for line in jobs]
     n_joints = len(resolve_limits_config(config["limits"])["joints"])
     assert (rules.count("dynamics"), rules.count("limits_joint"), rules.count("limits")) == (2, n_joints, 1), rules
-    assert set(rules) <= {"dynamics", "clip_summary", "limits_joint", "limits", "report_figures"}, rules
+    assert set(rules) <= {"dynamics", "clip_summary", "publish_check", "limits_joint", "limits", "report_figures"}, rules
     assert len({line.split()[1] for line in jobs}) == len(jobs), "one process per job"
     for shard in (0, 1):
         name = f"results/demo/samples/shard{shard}.parquet"

@@ -1,3 +1,22 @@
+rule publish_check:
+    # Before any network is trained: the version's folder is writable and does not already
+    # hold other content under this version (a conflict found after training wastes the run).
+    input:
+        samples=samples_files(),
+        manifests=[f"{RESULTS}/{c}/manifest.parquet" for c in CORPORA],
+    output:
+        check=f"{RESULTS}/limits/publish_check.json",
+    params:
+        limits=config["limits"],
+        config=config,
+    conda:
+        "../../environment.yml"
+    log:
+        f"{RESULTS}/logs/limits/publish_check.log",
+    script:
+        "../scripts/publish_check.py"
+
+
 rule limits_joint:
     # One model joint: its grids, networks and plots, from only its rows and columns of the
     # samples. One job per joint, so the networks train in parallel and memory scales with one
@@ -6,6 +25,7 @@ rule limits_joint:
         samples=samples_files(),
         # Body mass and height per subject: the normalised limits.
         bodies=[f"{RESULTS}/{c}/body/segments.parquet" for c in CORPORA],
+        publish_check=f"{RESULTS}/limits/publish_check.json",
     output:
         part=directory(f"{RESULTS}/limits/parts/{{joint}}"),
     params:
