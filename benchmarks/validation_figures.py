@@ -30,13 +30,17 @@ These are whole-stride peaks, so a per-phase peak may be lower.
 
 Clips the pipeline cannot read are listed with the reason. Run (about a minute; first Anny build per machine ~90 s):
 
-    PYTHONPATH=src python benchmarks/validation_figures.py [--split min_norm] [--sole-error H,B] [key=value ...]
+    PYTHONPATH=src python benchmarks/validation_figures.py [--split min_norm] [--sole-error H,B]
+        [--clip KIND:UNIT:PATH ...] [key=value ...]
 
 where ``key=value`` overrides a DynamicsSettings field (e.g. ``effort_weight=1e-3``,
 ``sole_reference=plane``). ``--sole-error H,B`` (m) moves every body's heel points H and ball and
 toe points B further out along the sole's normal (positive: the mesh sole sits lower), a
 sensitivity run for a mesh sole that sits off the subject's by different amounts at heel and
 ball (on a real run the ground landed 3.7 cm below the belt: ``--sole-error 0.037,0``).
+``--clip run:0.056444:/data/09_03.bvh`` adds a clip of your own to the table (kind walk, run or
+jump for the published band; metres per file unit; the up axis is found, the subject's body is
+built from the clip's skeleton).
 """
 
 from __future__ import annotations
@@ -106,8 +110,8 @@ def displace_sole(body: BodyModel, heel: float, ball: float) -> BodyModel:
     return dataclasses.replace(body, contact_points=contacts)
 
 
-def clip_figures(label: str, relative: str, corpus: dict, info: SubjectInfo | None, settings: DynamicsSettings,
-                 sole_error: tuple[float, float] = (0.0, 0.0)) -> tuple[dict, dict | None]:
+def clip_figures(label: str, relative: str, corpus: dict, info: SubjectInfo | None, kind: str,
+                 settings: DynamicsSettings, sole_error: tuple[float, float] = (0.0, 0.0)) -> tuple[dict, dict | None]:
     path = SHARED / relative
     corpus = {"name": re.sub(r"[^A-Za-z0-9_-]", "_", label), **corpus}
     stem = path.stem.split("_")[0]
@@ -139,7 +143,6 @@ def clip_figures(label: str, relative: str, corpus: dict, info: SubjectInfo | No
             peaks = [V.peak_abs(result.joint_torques[:, names.index(f"{segment}_{side}"), 0], phase == support)
                      for side in ("left", "right")]
             row[f"{joint}_{support[0]}s"] = np.nanmax(peaks) / body.total_mass
-    kind = CLIPS[[c[0] for c in CLIPS].index(label)][4]
     row.update({f"pub_{j}": PUBLISHED[kind][j] for j in JOINTS})
     extra = None
     if label == "opensim-walk":
@@ -153,6 +156,9 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--split", choices=("min_effort", "min_norm"), default=None)
     parser.add_argument("--sole-error", default="0,0", help="heel,ball displacement of the mesh sole (m)")
+    parser.add_argument("--clip", action="append", default=[], metavar="KIND:UNIT:PATH",
+                        help="also a clip of your own: walk, run or jump, metres per file unit, a BVH or AMC path "
+                             "(up axis found; subject = file stem before '_'; repeatable)")
     parser.add_argument("overrides", nargs="*", help="DynamicsSettings field=value")
     args = parser.parse_args(argv)
     sole_error = tuple(float(v) for v in args.sole_error.split(","))
@@ -168,10 +174,18 @@ def main(argv: list[str] | None = None) -> None:
                                    **fields)
     if not SHARED.is_dir():
         sys.exit(f"{SHARED} not found: the validation clips live beside the repository")
+    clips = list(CLIPS)
+    for spec in args.clip:
+        kind, unit, path = spec.split(":", 2)
+        if kind not in PUBLISHED:
+            sys.exit(f"--clip {spec}: KIND must be one of {', '.join(PUBLISHED)}")
+        fmt = "asf" if path.lower().endswith(".amc") else "bvh"
+        clips.append((f"{Path(path).stem} {kind}", str(Path(path).resolve()),
+                      {"format": fmt, "length_unit": float(unit), "up_axis": "auto"}, SubjectInfo(), kind))
     rows, skipped, opensim = [], [], None
-    for label, relative, corpus, info, _ in CLIPS:
+    for label, relative, corpus, info, kind in clips:
         try:
-            row, extra = clip_figures(label, relative, corpus, info, settings, sole_error)
+            row, extra = clip_figures(label, relative, corpus, info, kind, settings, sole_error)
         except Exception as error:  # one clip the pipeline cannot take must not hide the others
             skipped.append((label, f"{type(error).__name__}: {str(error).splitlines()[0][:150]}"))
             continue

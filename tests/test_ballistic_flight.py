@@ -56,7 +56,7 @@ def _beyond(mask, frames):
 
 def test_flight_interiors_become_ballistic_and_support_is_untouched():
     com, offset, raw_root, root, before, in_flight = _filtered_hops()
-    blend, taper = 10, 20  # the defaults at 120 Hz and 6 Hz: half a period and one period of the cutoff
+    blend, taper = 10, 20  # half a period (the default before real runs) and one period of the 6 Hz cutoff at 120 Hz
     interior = np.zeros_like(in_flight)
     for a, b in flight_runs(in_flight, 3):
         interior[a + blend + 1:b - blend - 1] = True  # beyond the blend and its stencil
@@ -82,6 +82,70 @@ def test_fully_ballistic_flights_move_the_smear_into_support():
     assert np.abs(after[in_flight, 2] + G).max() < 0.01 * G < 0.5 * G < np.abs(before[in_flight, 2] + G).max()
     # ... at a price in support: the push (truly 1.2 g above gravity) overshoots (docs/decisions.md).
     assert after[~in_flight, 2].max() > 1.4 * truth[~in_flight, 2].max()
+
+
+def test_running_support_keeps_its_force_at_the_default_settings():
+    """Running-like hops: a half-sine ground force (a smooth rise, as in running; the box above is
+    the worst case, a force step) and 0.18 s flights. With the schema's defaults (fully
+    ballistic flights) every flight frame falls at g, the support peak stays within 3 % of the
+    true one and the support is closer to the truth than the low-pass alone; the former
+    half-period blend leaves the flight edges off g (docs/decisions.md, "Running")."""
+    from torquelimits.dynamics.shard import DynamicsSettings
+
+    settings = DynamicsSettings.from_config({})
+    support, flight, n_hops = 0.2, 0.18, 5
+    v0 = G * flight / 2.0
+    peak = np.pi * (2.0 * v0 + G * support) / (2.0 * support)  # half-sine amplitude, m/s^2
+    period = support + flight
+
+    def acceleration(time):
+        phase = np.mod(time, period)
+        return np.where(phase >= support, -G, peak * np.sin(np.pi * np.minimum(phase, support) / support) - G)
+
+    fine = 50  # exact enough integration between samples
+    t_fine = np.arange(int(round((n_hops * period + support) * RATE)) * fine) / (RATE * fine)
+    z = 1.0 + np.cumsum(-v0 + np.cumsum(acceleration(t_fine)) / (RATE * fine)) / (RATE * fine)
+    t = t_fine[::fine]
+    com = np.column_stack([3.6 * t, 0 * t, z[::fine]])
+    in_flight = np.mod(t, period) >= support
+    offset = np.column_stack([0.03 * np.sin(2 * np.pi * 2.6 * t), 0 * t, 0.02 * np.sin(2 * np.pi * 2.6 * t)])
+    root = lowpass(com - offset, RATE, settings.cutoff_hz)
+    inner = np.zeros_like(in_flight)
+    inner[30:-30] = True  # away from the clip's ends, where the low-pass has no data
+    _, truth = position_derivatives(com, RATE)
+    _, before = position_derivatives(root + offset, RATE)
+
+    def corrected(blend_periods):
+        frames = int(round(blend_periods * RATE / settings.cutoff_hz))
+        taper = int(round(settings.flight_taper_periods * RATE / settings.cutoff_hz))
+        fixed, _ = ballistic_flights(root, com - offset, offset, in_flight, RATE, G, 5, frames,
+                                     settings.flight_gravity_rtol, taper)
+        return position_derivatives(fixed + offset, RATE)[1]
+
+    after = corrected(settings.flight_blend_periods)
+    support_frames = ~in_flight & inner
+    stencil = in_flight & np.roll(in_flight, 1) & np.roll(in_flight, -1)  # the differences stay in flight
+    np.testing.assert_allclose(after[stencil & inner, 2], -G, atol=1e-6)
+    assert abs((after[support_frames, 2].max() + G) / (truth[support_frames, 2].max() + G) - 1.0) < 0.03
+    error = lambda a: np.sqrt(np.mean((a[support_frames, 2] - truth[support_frames, 2]) ** 2))  # noqa: E731
+    assert error(after) < error(before)
+    off_g = lambda a: np.mean(np.abs(a[stencil & inner, 2] + G) > 0.1 * G)  # noqa: E731
+    assert off_g(before) > 0.05 and off_g(corrected(0.5)) > 0.05 and off_g(after) == 0.0
+
+
+def test_a_flight_ending_at_the_clip_end_leaves_its_last_support_frames_alone():
+    """The fade of a flight's correction is cut short by the clip's end, never squeezed into
+    the support frames left there (it had put 0.76 g into the last three frames)."""
+    _, com, in_flight = hops()
+    a, b = flight_runs(in_flight, 3)[-1]
+    com, in_flight = com[:b + 3], in_flight[:b + 3]
+    root = lowpass(com, RATE, 6.0)
+    corrected, flights = ballistic_flights(root, com, np.zeros_like(com), in_flight, RATE, G, 5, taper_frames=0,
+                                           gravity_rtol=0.3, support_taper_frames=20)
+    assert flights[-1] == (a, b)
+    _, before = position_derivatives(root, RATE)
+    _, after = position_derivatives(corrected, RATE)
+    assert np.abs(after[b:, 2] - before[b:, 2]).max() < 0.1 * G
 
 
 def test_supported_runs_without_contact_are_not_flights():

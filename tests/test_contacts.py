@@ -243,3 +243,26 @@ def test_hysteresis_keeps_a_running_stance_whole() -> None:
     assert held.sum() > strict.sum() + 5
     np.testing.assert_array_equal(held[:, 0], stance & held[:, 0])  # nothing outside the stance
     assert not held[t > 0.3].any()
+
+
+def test_release_into_flights_extends_contacts_only_where_no_point_is_in_contact() -> None:
+    from torquelimits.dynamics.contacts import hysteresis, release_into_flights
+
+    # Point 0: a foot landing (loose from frame 1, held from 3, seeded at 4) while point 1, the
+    # other foot, pushes off until frame 1; then point 0 lifts off at 7 (loose to frame 8).
+    seeds = np.array([[0, 0, 0, 0, 1, 0, 0, 0, 0, 0], [1, 0, 0, 0, 0, 0, 0, 0, 0, 0]], bool).T
+    held = np.array([[0, 0, 0, 1, 1, 1, 1, 0, 0, 0], [1, 1, 0, 0, 0, 0, 0, 0, 0, 0]], bool).T
+    loose = np.array([[0, 1, 1, 1, 1, 1, 1, 1, 1, 0], [1, 1, 1, 0, 0, 0, 0, 0, 0, 0]], bool).T
+    before = hysteresis(seeds, held)
+    got = release_into_flights(seeds, held, loose)
+    # Frame 2 had no contact: point 0 (and point 1, loose there too) now hold it; frame 1 had
+    # point 1 in contact, so point 0 does not reach back into it; 7 and 8 were a flight.
+    np.testing.assert_array_equal(got[:, 0], [0, 0, 1, 1, 1, 1, 1, 1, 1, 0])
+    np.testing.assert_array_equal(got[:, 1], [1, 1, 1, 0, 0, 0, 0, 0, 0, 0])
+    assert (got >= before).all()
+    # A frame with a contact anywhere is left as hysteresis made it (a walk's double support).
+    walk_held = held.copy()
+    walk_held[:, 1] = True
+    np.testing.assert_array_equal(release_into_flights(seeds, walk_held, loose), hysteresis(seeds, walk_held))
+    with pytest.raises(ValueError, match="loose"):
+        release_into_flights(seeds, held, loose[:5])

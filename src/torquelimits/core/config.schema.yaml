@@ -77,7 +77,7 @@ properties:
       gravity: {type: number, exclusiveMinimum: 0, default: 9.81, description: m/s^2, acting along -Z.}
       ballistic_flight: {type: boolean, default: true, description: "Flight phases (no contact, unfiltered centre of mass falling at g) get the ballistic centre of mass instead of the low-passed one (docs/decisions.md, Physics fidelity)."}
       flight_min_s: {type: number, minimum: 0, default: 0.04, description: "s: shortest run of frames without contact treated as a flight."}
-      flight_blend_periods: {type: number, minimum: 0, default: 0.5, description: "Frames at each end of a flight over which the acceleration blends from the filtered one to ballistic, in periods of cutoff_hz (0: the whole flight is ballistic)."}
+      flight_blend_periods: {type: number, minimum: 0, default: 0.0, description: "Frames at each end of a flight over which the acceleration blends from the filtered one to ballistic, in periods of cutoff_hz (0: the whole flight is ballistic; 0.5 was the default before real runs were measured: docs/decisions.md, Running)."}
       flight_taper_periods: {type: number, minimum: 0, default: 1.0, description: "Support frames next to a flight over which the correction fades out, in periods of cutoff_hz."}
       flight_gravity_rtol: {type: number, exclusiveMinimum: 0, default: 0.3, description: "A run without contact is a flight if a free quadratic fit of its unfiltered centre of mass falls at g within this share of g."}
   contacts:
@@ -94,6 +94,7 @@ properties:
       release_height_tol: {type: number, exclusiveMinimum: 0, default: 0.04, description: "m: a contact, once made, lasts (forwards and backwards in time) while the point stays this low (hysteresis; docs/decisions.md)."}
       release_speed_tol: {type: number, exclusiveMinimum: 0, default: 0.6, description: "m/s: and its horizontal speed this low (its 3-D speed when release_vertical_speed_tol is null)."}
       release_vertical_speed_tol: {type: [number, "null"], exclusiveMinimum: 0, default: 1.2, description: "m/s: and its vertical speed this low; null = release_speed_tol bounds the 3-D speed (release = contact thresholds: no hysteresis)."}
+      flight_release_speed_tol: {type: [number, "null"], exclusiveMinimum: 0, default: 0.8, description: "m/s: on frames the release test leaves with no contact at all, a contact also lasts while its point's horizontal speed is this low (with release_height_tol and release_vertical_speed_tol): such a frame must be ballistic, and at running touch-down the low-passed foot still moves 0.6-0.9 m/s (dynamics.contacts.release_into_flights; docs/decisions.md, Running); null = off."}
       mu: {type: number, exclusiveMinimum: 0, default: 1.0, description: Friction coefficient (paper).}
       sides: {type: integer, minimum: 3, default: 4, description: Sides of the friction pyramid (paper).}
   qp:

@@ -38,6 +38,7 @@ __all__ = [
     "sole_offsets",
     "detect_contacts",
     "hysteresis",
+    "release_into_flights",
     "pyramid_basis",
     "contact_jacobian",
 ]
@@ -376,6 +377,38 @@ def hysteresis(seeds: NDArray[np.bool_], held: NDArray[np.bool_]) -> NDArray[np.
     labels = np.where(held, labels, -1)
     seeded = np.unique(labels[seeds])
     return held & np.isin(labels, seeded)
+
+
+def release_into_flights(seeds: NDArray[np.bool_], held: NDArray[np.bool_],
+                         loose: NDArray[np.bool_]) -> NDArray[np.bool_]:
+    """:func:`hysteresis` whose contacts also last through the frames it leaves with no contact
+    at all while the looser test ``loose`` holds.
+
+    Why: a frame without any contact must be ballistic (:mod:`~torquelimits.dynamics.flight`
+    makes it so), so there a low foot next to its stance is more likely still (or already)
+    loaded than the body flying. At running touch-down the low-passed foot still moves
+    0.6-0.9 m/s horizontally for 2-3 frames (120 Hz) in which the unfiltered centre of mass
+    already decelerates at about one body weight; with the ordinary release test those frames
+    are a ballistic flight and their impulse is pressed into the stance that follows. A frame
+    in which another point is in contact (a walk's double support) is never extended, so walks
+    are unchanged. Measured in docs/decisions.md ("Running").
+
+    Parameters
+    ----------
+    seeds, held : (T, P) bool, as for :func:`hysteresis`
+    loose : (T, P) bool, the release test with a looser speed bound; it counts only on the
+        frames :func:`hysteresis` leaves without any contact
+
+    Returns
+    -------
+    (T, P) bool
+    """
+    active = hysteresis(seeds, held)
+    loose = np.asarray(loose, dtype=bool)
+    if loose.shape != active.shape:
+        raise ValueError(f"loose {loose.shape} must have the shape of seeds {active.shape}")
+    flight = ~active.any(axis=1)
+    return hysteresis(seeds, np.asarray(held, dtype=bool) | (loose & flight[:, None]))
 
 
 class PyramidBasis(NamedTuple):

@@ -120,7 +120,9 @@ def ballistic_flights(
         ends = ((a, -1, previous, e[0], (e[1] - e[0] - delta[0]) / dt),
                 (b - 1, 1, following, e[-1], (e[-1] - e[-2] + delta[-1]) / dt))
         for edge, step, limit, e0, e1 in ends:
-            span = min(int(support_taper_frames), abs(limit - edge))
+            # The fade stops at the next flight; the clip's own end only cuts it short (a fade
+            # squeezed into the last support frames would put its whole change into them).
+            span = int(support_taper_frames) if limit in (-1, n) else min(int(support_taper_frames), abs(limit - edge))
             if span < 1:
                 continue
             frames = edge + step * np.arange(1, span + 1)

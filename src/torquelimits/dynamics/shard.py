@@ -30,7 +30,8 @@ from torquelimits.core.canonical import side_of
 from torquelimits.core.config import config_section
 from torquelimits.core.motion import Motion, MotionError, Skeleton, forward_kinematics
 from torquelimits.core.tables import CLIP_SUMMARY, REJECTED_CLIPS
-from torquelimits.dynamics.contacts import GroundPlane, detect_contacts, estimate_ground, hysteresis, sole_offsets
+from torquelimits.dynamics.contacts import (GroundPlane, detect_contacts, estimate_ground, hysteresis,
+                                           release_into_flights, sole_offsets)
 from torquelimits.dynamics.flight import ballistic_flights, flight_runs
 from torquelimits.dynamics.kinematics import Kinematics, KinematicsError, joint_kinematics, position_derivatives
 from torquelimits.dynamics.qp import (QP_SOLVER_KEYS, STATUS_FAILED, STATUS_INFEASIBLE, STATUS_NO_CONTACT,
@@ -84,6 +85,7 @@ class DynamicsSettings:
     release_height_tol: float
     release_speed_tol: float
     release_vertical_speed_tol: float | None
+    flight_release_speed_tol: float | None
     mu: float
     sides: int
     qp_solver: QPSolverSettings
@@ -180,11 +182,16 @@ def clip_contacts(motion: Motion, body: BodyModel, settings: DynamicsSettings,
             offsets = sole_offsets(points, velocity, ground, np.array(feet, dtype=np.int64),
                                    settings.speed_tol, settings.height_tol, settings.sole_offset_max,
                                    settings.ground_percentile)
-        active = hysteresis(
-            detect_contacts(points, velocity, ground, settings.height_tol, settings.speed_tol, None, offsets,
-                            settings.sole_height_tol),
-            detect_contacts(points, velocity, ground, settings.release_height_tol, settings.release_speed_tol,
-                            settings.release_vertical_speed_tol, offsets, settings.sole_height_tol))
+        seeds = detect_contacts(points, velocity, ground, settings.height_tol, settings.speed_tol, None, offsets,
+                                settings.sole_height_tol)
+        held = detect_contacts(points, velocity, ground, settings.release_height_tol, settings.release_speed_tol,
+                               settings.release_vertical_speed_tol, offsets, settings.sole_height_tol)
+        if settings.flight_release_speed_tol is None:
+            active = hysteresis(seeds, held)
+        else:
+            active = release_into_flights(seeds, held, detect_contacts(
+                points, velocity, ground, settings.release_height_tol, settings.flight_release_speed_tol,
+                settings.release_vertical_speed_tol, offsets, settings.sole_height_tol))
     if settings.ballistic_flight and settings.cutoff_hz is not None:
         with timed(timings, "kinematics"):
             kin, points = _ballistic(motion, body, settings, kin, points, positions, orientations, active)
