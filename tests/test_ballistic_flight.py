@@ -6,7 +6,7 @@ root swinging). The documented 6 Hz filter alone makes the flying body accelerat
 tenth of g or more (the ringing of the force step); after :func:`ballistic_flights` the
 interior of every flight falls at g to rounding, the support frames are untouched, and a run
 without contact whose unfiltered data are supported (a missed contact in a walk) is left alone.
-On CMU 01_01 (hops) the share of ``infeasible`` frames drops from 13 % to under 8 %.
+On CMU 01_01 (hops) the share of ``infeasible`` frames drops from 12 % to about 3 %.
 """
 
 from __future__ import annotations
@@ -183,5 +183,5 @@ def test_cmu_hops_flight_frames_are_feasible(shared_dir):
         flight = ~result.active.any(axis=1)
         force = np.linalg.norm(result.root_wrench[flight, :3], axis=1) / weight
         figures[ballistic] = (np.mean(result.status == "infeasible"), np.median(force))
-    assert figures[False][0] > 0.12 and figures[False][1] > 0.1, figures  # the smeared flights
-    assert figures[True][0] < 0.08 and figures[True][1] < 1e-3, figures
+    assert figures[False][0] > 0.1 and figures[False][1] > 0.1, figures  # the smeared flights
+    assert figures[True][0] < 0.05 and figures[True][1] < 1e-3, figures

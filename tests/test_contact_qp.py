@@ -305,6 +305,24 @@ def test_ground_pulling_wrench_is_infeasible_not_failed() -> None:
     np.testing.assert_allclose(solution.residual[0], -wrench[0], atol=1e-5)
 
 
+def test_a_nearly_unloaded_frame_is_judged_against_body_weight_with_a_floor() -> None:
+    """Push-off: the feet carry a tenth of body weight, with a moment they cannot give. Its
+    misfit is 10-15 % of that small wrench (infeasible as a share of it) but 1-2 % of body weight,
+    which a flight frame would pass; with the floor at body weight the frame is ok."""
+    mass = 70.0
+    wrench, points, root, active = _standing_case(mass, np.array([0.05, 0.0, 0.9]), 0.0)
+    light = 0.1 * wrench
+    light[0, 3:] += [20.0, 0.0, 0.0]  # N·m about the walking direction: twice what the feet can give
+    plain = solve_contact_forces(light, points, root, active)
+    floored = solve_contact_forces(light, points, root, active, infeasible_floor=mass * GRAVITY)
+    misfit = np.linalg.norm(plain.residual[0])
+    assert 0.1 * np.linalg.norm(light[0]) < misfit < 0.1 * mass * GRAVITY
+    assert plain.status[0] == "infeasible" and floored.status[0] == "ok"
+    np.testing.assert_array_equal(plain.forces, floored.forces)  # only the verdict differs
+    with pytest.raises(ContactQPError, match="infeasible_floor"):
+        solve_contact_forces(light, points, root, active, infeasible_floor=-1.0)
+
+
 def test_frames_without_contact_skip_solver_and_keep_wrench() -> None:
     wrench, points, root, active = _random_problems(6, 20, 3, 3)
     active[:] = False

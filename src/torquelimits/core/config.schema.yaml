@@ -109,6 +109,7 @@ properties:
       solver_options: {type: [object, "null"], default: null, description: Options passed to the plugin (null = the module's defaults for the solver).}
       force_tol: {type: number, exclusiveMinimum: 0, default: 0.1, description: Largest certified force error (N) of a frame called ok.}
       infeasible_rtol: {type: number, minimum: 0, default: 0.1, description: Unexplained share of the root wrench above which a frame is infeasible.}
+      infeasible_floor_bw: {type: number, minimum: 0, default: 1.0, description: "Body weights: the share is taken of max(|root wrench|, this x body weight), so a nearly unloaded frame at touch-down or push-off has the bound of a flight frame (10 % of body weight); 0 = the frame's own wrench alone (docs/decisions.md, Running)."}
       split: {enum: [min_effort, min_norm], default: min_effort, description: "Double-support split: min_effort = root residual first, then weighted ||leg joint torques||^2; min_norm = the paper's eps||lambda||^2 only (docs/decisions.md)."}
       effort_weight: {type: number, exclusiveMinimum: 0, default: 3.0e-4, description: "Weight of ||joint torques||^2 ((N m)^2) against ||root residual||^2 in the min_effort split."}
       effort_strength:

@@ -91,6 +91,7 @@ class DynamicsSettings:
     qp_solver: QPSolverSettings
     force_tol: float
     infeasible_rtol: float
+    infeasible_floor_bw: float
     split: str
     effort_weight: float
     effort_strength: dict[str, float]
@@ -269,9 +270,12 @@ def solve_dynamics(clips: list[ClipContacts], body: BodyModel, settings: Dynamic
                                  free.joint_torques, settings.effort_weight,
                                  joint_scale=effort_scales(skeleton.names, np.arange(len(skeleton.names)),
                                                            settings.effort_strength))
+    weight = float(np.sum(body.mass)) * settings.gravity
     solution = solve_contact_forces(free.root_wrench, points, kin.root_position, active, mu=settings.mu,
                                     sides=settings.sides, qp_solver=settings.qp_solver, force_tol=settings.force_tol,
-                                    infeasible_rtol=settings.infeasible_rtol, effort=effort, timings=timings)
+                                    infeasible_rtol=settings.infeasible_rtol,
+                                    infeasible_floor=settings.infeasible_floor_bw * weight, effort=effort,
+                                    timings=timings)
     with timed(timings, "torques"):
         forces = np.where(np.isfinite(solution.forces), solution.forces, 0.0)
         # RNEA is linear in external forces: Q = (M q̈ + C) − Jᵀ f without a second full pass,
@@ -284,10 +288,10 @@ def solve_dynamics(clips: list[ClipContacts], body: BodyModel, settings: Dynamic
     torques[failed] = np.nan  # a failed frame never silently becomes a number
     residual[failed] = np.nan
     # The QP calls a frame infeasible when its contacts leave more than infeasible_rtol of the
-    # root wrench unexplained. A frame without contact has no wrench to compare with; it is a
-    # real flight phase only if its root needs (almost) no force: beyond infeasible_rtol of
-    # body weight (e.g. a low-pass-smeared take-off) it is just as inconsistent.
-    weight = float(np.sum(body.mass)) * settings.gravity
+    # root wrench (at least infeasible_floor_bw body weights) unexplained. A frame without
+    # contact has no wrench to compare with; it is a real flight phase only if its root needs
+    # (almost) no force: beyond infeasible_rtol of body weight (e.g. a low-pass-smeared
+    # take-off) it is just as inconsistent.
     lifted = (status == STATUS_NO_CONTACT) & (np.linalg.norm(free.root_wrench[:, :3], axis=1) > settings.infeasible_rtol * weight)
     status[lifted] = STATUS_INFEASIBLE
     results, start = [], 0

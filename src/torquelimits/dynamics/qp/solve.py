@@ -175,6 +175,7 @@ def solve_contact_forces(
     qp_solver: QPSolverSettings | None = None,
     force_tol: float = _QP["force_tol"],
     infeasible_rtol: float = _QP["infeasible_rtol"],
+    infeasible_floor: float = 0.0,
     effort: EffortTerms | None = None,
     timings: dict[str, float] | None = None,
 ) -> ContactSolution:
@@ -219,6 +220,11 @@ def solve_contact_forces(
         ``docs/decisions.md``).
     infeasible_rtol : float, default config ``qp.infeasible_rtol``
         Relative unexplained wrench above which a solved frame is ``'infeasible'``.
+    infeasible_floor : float
+        The unexplained wrench's norm is compared with ``infeasible_rtol * max(||W||,
+        infeasible_floor)``: with a floor (e.g. body weight, N) a nearly unloaded frame at
+        touch-down or push-off is held to the same absolute bound as a flight frame; 0 = the
+        share of the frame's own wrench.
     effort : EffortTerms, optional
         Kinematics, free joint torques and weight of the minimum-effort split; its rows are
         built per active set for the frames in contact only
@@ -246,9 +252,10 @@ def solve_contact_forces(
             qp_solver = QPSolverSettings.from_config(threads=DEFAULT_THREADS)
         elif not isinstance(qp_solver, QPSolverSettings):
             raise ContactQPError(f"qp_solver must be a QPSolverSettings, got {type(qp_solver).__name__}")
-        if not (force_tol > 0.0 and infeasible_rtol >= 0.0):
+        if not (force_tol > 0.0 and infeasible_rtol >= 0.0 and infeasible_floor >= 0.0):
             raise ContactQPError(
-                f"force_tol must be > 0 and infeasible_rtol >= 0, got {force_tol}, {infeasible_rtol}"
+                f"force_tol must be > 0, infeasible_rtol and infeasible_floor >= 0, got {force_tol}, "
+                f"{infeasible_rtol}, {infeasible_floor}"
             )
         if effort is not None:
             try:
@@ -289,7 +296,8 @@ def solve_contact_forces(
                 & (cert["objective"] >= objective_floor)
             )
             misfit = np.linalg.norm(cert["residual"], axis=1)
-            unexplained = misfit > infeasible_rtol * np.linalg.norm(wrench[frames], axis=1)
+            unexplained = misfit > infeasible_rtol * np.maximum(np.linalg.norm(wrench[frames], axis=1),
+                                                                infeasible_floor)
             group_status = np.where(solved, np.where(unexplained, STATUS_INFEASIBLE, STATUS_OK), STATUS_FAILED)
 
             coeffs = cert["lam"].reshape(frames.size, int(n_contacts), n_coeffs)
