@@ -147,6 +147,14 @@ def test_sole_offsets_ignore_a_foot_on_its_toes_hands_and_short_clips() -> None:
     np.testing.assert_allclose(sole_offsets(flat, np.zeros_like(flat), 0.0, np.array([0, 0])), [0.02, 0.02])
 
 
+def test_one_running_stance_is_enough_for_planted_heights() -> None:
+    # A running foot is flat and still on 6-9 frames of its stance at 120 Hz (CMU 09_03); a
+    # one-stride clip must still get its points' planted heights.
+    flat = np.zeros((6, 2, 3))
+    flat[..., 2] = 0.02
+    np.testing.assert_allclose(sole_offsets(flat, np.zeros_like(flat), 0.0, np.array([0, 0])), [0.02, 0.02])
+
+
 def test_zero_offsets_are_the_plane_test_and_bad_input_is_named() -> None:
     points, velocity, _, _ = _stride_walk(strides=2)
     ground = estimate_ground(points, velocity)

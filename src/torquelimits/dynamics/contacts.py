@@ -46,8 +46,10 @@ __all__ = [
 #: Keyword defaults: the config schema's ``contacts`` section (the one place defaults live).
 _CONTACTS = config_section("contacts")
 #: Fewest planted frames from which a height is estimated (the ground's percentile, a sole
-#: point's planted height); with fewer, the estimate falls back (all frames; no offset).
-MIN_PLANTED_FRAMES = 10
+#: point's planted height); with fewer, the estimate falls back (all frames; no offset). A
+#: running foot is flat and still on only 6-9 frames of a stance at 120 Hz (CMU 09_03), so 10
+#: left a one-stride run without planted heights (docs/decisions.md, "Running").
+MIN_PLANTED_FRAMES = 5
 
 
 class GroundPlane(NamedTuple):
