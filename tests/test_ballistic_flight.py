@@ -21,21 +21,28 @@ G = 9.81
 RATE = 120.0
 
 
-def hops(n_hops: int = 4, support: float = 0.25, flight: float = 0.3):
+def hops(n_hops: int = 4, support: float = 0.25, flight: float = 0.3, force: str = "box"):
     """Centre of mass (T, 3) of periodic hops, and the flight mask.
 
-    Support: a constant ground force (a box, about 2.2 body weights), which turns the landing
-    speed -v0 into the take-off speed v0; flight: ``c'' = -g``. The force steps at touch-down
-    and take-off, as landing impacts do.
+    Support turns the landing speed -v0 into the take-off speed v0; flight: ``c'' = -g``.
+    ``force="box"``: a constant ground force (about 2.2 body weights for the defaults), which
+    steps at touch-down and take-off, as landing impacts do; ``"half_sine"``: ``A sin(pi t /
+    support)``, rising from zero, as in running. Both in closed form.
     """
     v0 = G * flight / 2.0  # take-off speed of a flight lasting `flight` s
-    push = 2.0 * v0 / support + G  # ground force / mass in support
     period = support + flight
     t = np.arange(int(round((n_hops * period + support) * RATE))) / RATE
     phase = np.mod(t, period)
     in_flight = phase >= support
     s = phase - support
-    z = np.where(in_flight, v0 * s - 0.5 * G * s ** 2, -v0 * phase + 0.5 * (push - G) * phase ** 2)
+    if force == "box":
+        push = 2.0 * v0 / support + G  # ground force / mass in support
+        stance = -v0 * phase + 0.5 * (push - G) * phase ** 2
+    else:  # the impulse A * 2 support / pi equals 2 v0 + g support
+        amplitude = np.pi * (2.0 * v0 + G * support) / (2.0 * support)
+        w = np.pi / support
+        stance = -v0 * phase + amplitude / w * phase - amplitude / w ** 2 * np.sin(w * phase) - 0.5 * G * phase ** 2
+    z = np.where(in_flight, v0 * s - 0.5 * G * s ** 2, stance)
     return t, np.column_stack([1.5 * t, np.zeros_like(t), 1.0 + z]), in_flight
 
 
@@ -93,21 +100,7 @@ def test_running_support_keeps_its_force_at_the_default_settings():
     from torquelimits.dynamics.shard import DynamicsSettings
 
     settings = DynamicsSettings.from_config({})
-    support, flight, n_hops = 0.2, 0.18, 5
-    v0 = G * flight / 2.0
-    peak = np.pi * (2.0 * v0 + G * support) / (2.0 * support)  # half-sine amplitude, m/s^2
-    period = support + flight
-
-    def acceleration(time):
-        phase = np.mod(time, period)
-        return np.where(phase >= support, -G, peak * np.sin(np.pi * np.minimum(phase, support) / support) - G)
-
-    fine = 50  # exact enough integration between samples
-    t_fine = np.arange(int(round((n_hops * period + support) * RATE)) * fine) / (RATE * fine)
-    z = 1.0 + np.cumsum(-v0 + np.cumsum(acceleration(t_fine)) / (RATE * fine)) / (RATE * fine)
-    t = t_fine[::fine]
-    com = np.column_stack([3.6 * t, 0 * t, z[::fine]])
-    in_flight = np.mod(t, period) >= support
+    t, com, in_flight = hops(n_hops=5, support=0.2, flight=0.18, force="half_sine")
     offset = np.column_stack([0.03 * np.sin(2 * np.pi * 2.6 * t), 0 * t, 0.02 * np.sin(2 * np.pi * 2.6 * t)])
     root = lowpass(com - offset, RATE, settings.cutoff_hz)
     inner = np.zeros_like(in_flight)
