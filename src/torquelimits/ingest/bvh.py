@@ -43,6 +43,9 @@ _POSITION_CHANNELS = ("Xposition", "Yposition", "Zposition")
 #: exporters that write six channels on every joint (Blender, Bandai-Namco) recompute each
 #: offset per frame in single precision, ~1e-6 m of noise.
 RIGID_SPREAD_M = 1e-4
+#: Largest angle (rad, 1°) of a joint rotation still read as the rest pose (the identity) by
+#: :func:`detect_reference_frame`.
+REST_TOLERANCE_RAD = np.deg2rad(1.0)
 
 
 class BVHError(MotionError):
@@ -251,15 +254,31 @@ def _times_elemental(x: np.ndarray, y: np.ndarray, z: np.ndarray, w: np.ndarray,
 def detect_reference_frame(rotations: np.ndarray, root_position: np.ndarray) -> bool:
     """Whether frame 0 is a reference pose rather than part of the motion.
 
-    Some conversions (CMU among them) prepend a T-pose. Such a frame jumps far outside the
-    motion's own frame-to-frame change: we call frame 0 a reference pose when its change to
-    frame 1 exceeds 5× the 99th percentile of the remaining frame-to-frame changes and 0.1 rad
-    (joint rotation) or 0.05 m (root translation), whichever measure jumps.
+    Some conversions (CMU among them) prepend a T pose, the skeleton's rest pose (every local
+    rotation the identity, up to a few joints). Frame 0 is called a reference pose when either
+
+    - its change to frame 1 jumps far outside the motion's own frame-to-frame changes: more than
+      5x their 99th percentile and 0.1 rad (the largest joint rotation step) or 0.05 m (root
+      translation), whichever measure jumps; or
+    - it is the rest pose and off the motion: at least half of the joints that rotate in the
+      clip (by more than :data:`REST_TOLERANCE_RAD`) lie within that tolerance of the identity
+      in frame 0, and its joint rotation step to frame 1 exceeds 1.5x the 99th percentile of
+      the others and 0.1 rad.
+
+    The first rule alone misses a T pose in a subsampled fast motion (a 4 m/s run at 30 Hz),
+    whose own steps are large. The pose test of the second does not depend on the rate (real T
+    poses have >= 3/4 of the rotating joints at the identity, real motion frames <= 1/7); its
+    step test only tells a rest pose off the motion (T poses: >= 1.9x down to 24 Hz) from a
+    clip that starts at rest on its trajectory (standing still, or moving off: <= 1x).
 
     Parameters
     ----------
     rotations : (T, J, 4) local quaternions (x, y, z, w)
     root_position : (T, 3) m
+
+    Returns
+    -------
+    bool; False when there are too few frames to decide (T < 4).
     """
     if rotations.shape[0] < 4:
         return False
@@ -274,7 +293,12 @@ def detect_reference_frame(rotations: np.ndarray, root_position: np.ndarray) -> 
         typical = np.percentile(step[1:], 99)
         if step[0] > max(5.0 * typical, floor):
             return True
-    return False
+    # Angle from the identity, 2 arccos|w|, is monotone in |w|: its range needs only |w|'s.
+    w = np.abs(q[3]).clip(0.0, 1.0)  # (T, J)
+    angle = lambda x: 2.0 * np.arccos(x)  # noqa: E731
+    rotating = angle(w.min(axis=0)) - angle(w.max(axis=0)) > REST_TOLERANCE_RAD  # (J,)
+    at_rest = rotating.any() and np.mean(angle(w[0, rotating]) <= REST_TOLERANCE_RAD) >= 0.5
+    return bool(at_rest and angle_step[0] > max(1.5 * np.percentile(angle_step[1:], 99), 0.1))
 
 
 def read_bvh(
