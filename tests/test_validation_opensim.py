@@ -72,3 +72,30 @@ def test_cmu_walk_ground_force_is_body_weight_and_double_support_hips_are_in_ran
     # (issue 10; measured 0.6 N·m with the canonical skeleton, 14.8 N·m before the issue).
     contact = result.active.any(axis=1)
     assert np.nanmedian(np.linalg.norm(result.root_residual[contact, 3:], axis=1)) <= 3.0
+
+
+def test_force_plate_figures_agree_with_opensim_comparison_and_run_at_30_hz(opensim_walk):
+    """The force-plate table's figures are the comparison's where both have them; 30 Hz keeps rows aligned."""
+    import dataclasses
+
+    motion, body, reference = opensim_walk
+    names, rotations = motion.skeleton.names, motion.meta["segment_rotations"]
+    settings = DynamicsSettings.from_config({})
+    result = clip_dynamics(motion, body, settings)
+    figures = V.force_plate_figures(names, result, reference, rotations, "id_")
+    comparison = V.opensim_comparison(names, result.joint_torques, result.active, result.forces,
+                                      result.contact_segments, reference, rotations)
+    for side in ("left", "right"):
+        assert figures[f"contact_recall_{side}"] == pytest.approx(comparison[f"contact_hit_{side}"])
+        assert figures[f"false_contact_{side}"] == pytest.approx(comparison[f"false_contact_{side}"])
+        assert figures[f"fz_rms_pct_bw_{side}"] == pytest.approx(comparison[f"fz_rms_pct_bw_{side}"])
+        for coordinate in V.OPENSIM_COORDINATES:
+            assert figures[f"corr_{coordinate}_{side}"] == pytest.approx(comparison[f"corr_{coordinate}_{side}"])
+    half = dataclasses.replace(motion, root_position=motion.root_position[::2], rotations=motion.rotations[::2],
+                               frame_rate=motion.frame_rate / 2)
+    rows = reference.iloc[::2].reset_index(drop=True)
+    assert len(rows) == half.n_frames
+    slow = V.force_plate_figures(names, clip_dynamics(half, body, settings), rows, rotations, "id_")
+    assert slow["frames"] == half.n_frames and slow["stances"] >= 1
+    assert all(np.isfinite(slow[key]) for key in ("peak_ratio_median", "contact_recall", "cop_inside",
+                                                   "hip_extension_right", "reference_hip_magnitude_left"))
