@@ -1,12 +1,11 @@
-"""Ballistic flight phases (issue 10, running): the low-pass smears take-off and landing into flight.
+"""Ballistic flights: the centre of mass of a clip with flights, refitted with the flights at g.
 
-Analytic case: a centre of mass hopping with half-sine ground forces in support and exact
-ballistic flights (``c'' = -g``), plus an internal motion (the centre of mass relative to the
-root swinging). The documented 6 Hz filter alone makes the flying body accelerate at g plus a
-tenth of g or more (the ringing of the force step); after :func:`ballistic_flights` the
-interior of every flight falls at g to rounding, the support frames are untouched, and a run
-without contact whose unfiltered data are supported (a missed contact in a walk) is left alone.
-On CMU 01_01 (hops) the share of ``infeasible`` frames drops from 12 % to about 3 %.
+Analytic case: a centre of mass hopping with a known ground force in support (a box, which
+steps at the events as a landing impact does, or a half sine, which rises from zero as running
+does) and exact ballistic flights (``c'' = -g``), at 30, 60 and 120 Hz. The documented 6 Hz
+filter alone smears the support into the flights and rings; after
+:func:`ballistic_smoothing` every flight frame falls at g to rounding, the support keeps the
+data's impulse, and its peak stays near the true one.
 """
 
 from __future__ import annotations
@@ -14,24 +13,25 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from torquelimits.dynamics.flight import ballistic_flights, flight_runs
+from torquelimits.dynamics.flight import (PENALTY_ORDER, accepted_flights, ballistic_smoothing, flight_runs,
+                                         smoothing_weight)
 from torquelimits.dynamics.kinematics import lowpass, position_derivatives
 
 G = 9.81
-RATE = 120.0
+RATES = (30.0, 60.0, 120.0)
 
 
-def hops(n_hops: int = 4, support: float = 0.25, flight: float = 0.3, force: str = "box"):
-    """Centre of mass (T, 3) of periodic hops, and the flight mask.
+def hops(rate: float, n_hops: int = 5, support: float = 0.25, flight: float = 0.3, force: str = "box"):
+    """Time, centre of mass (T, 3) of periodic hops, and the flight mask, sampled at ``rate`` Hz.
 
     Support turns the landing speed -v0 into the take-off speed v0; flight: ``c'' = -g``.
     ``force="box"``: a constant ground force (about 2.2 body weights for the defaults), which
-    steps at touch-down and take-off, as landing impacts do; ``"half_sine"``: ``A sin(pi t /
-    support)``, rising from zero, as in running. Both in closed form.
+    steps at touch-down and take-off; ``"half_sine"``: ``A sin(pi t / support)``, rising from
+    zero, as in running. Both in closed form.
     """
     v0 = G * flight / 2.0  # take-off speed of a flight lasting `flight` s
     period = support + flight
-    t = np.arange(int(round((n_hops * period + support) * RATE))) / RATE
+    t = np.arange(int(round((n_hops * period + support) * rate))) / rate
     phase = np.mod(t, period)
     in_flight = phase >= support
     s = phase - support
@@ -46,114 +46,90 @@ def hops(n_hops: int = 4, support: float = 0.25, flight: float = 0.3, force: str
     return t, np.column_stack([1.5 * t, np.zeros_like(t), 1.0 + z]), in_flight
 
 
-def _filtered_hops():
-    t, com, in_flight = hops()
-    offset = np.column_stack([0.03 * np.sin(2 * np.pi * 2.0 * t), 0.01 * np.cos(2 * np.pi * 1.5 * t),
-                              0.02 * np.sin(2 * np.pi * 2.5 * t)])  # centre of mass minus root
-    raw_root = com - offset
-    root = lowpass(raw_root, RATE, 6.0)
-    _, before = position_derivatives(root + offset, RATE)
-    return com, offset, raw_root, root, before, in_flight
+def _support_figures(rate: float, force: str):
+    """(flight error max |a_z + g|, support peak ratio, support rms error, the low-pass's rms error)."""
+    support, flight = (0.2, 0.18) if force == "half_sine" else (0.25, 0.3)
+    t, com, in_flight = hops(rate, support=support, flight=flight, force=force)
+    flights = accepted_flights(com[:, 2], in_flight, rate, G, 3, 0.3)
+    assert flights == flight_runs(in_flight, 3)  # every true flight is accepted
+    smooth = ballistic_smoothing(com, flights, rate, 6.0, G)
+    _, after = position_derivatives(smooth, rate)
+    _, truth = position_derivatives(com, rate)
+    _, filtered = position_derivatives(lowpass(com, rate, 6.0), rate)
+    inner = (t > 0.25) & (t < t[-1] - 0.25)  # away from the clip's ends
+    stance = ~in_flight & inner
+    rms = lambda a: float(np.sqrt(np.mean((a[stance, 2] - truth[stance, 2]) ** 2)))  # noqa: E731
+    peak = (after[stance, 2].max() + G) / (truth[stance, 2].max() + G)
+    return float(np.abs(after[in_flight & inner, 2] + G).max()), float(peak), rms(after), rms(filtered)
 
 
-def _beyond(mask, frames):
-    """Frames farther than ``frames`` from any True of ``mask``."""
-    return np.convolve(mask.astype(float), np.ones(2 * frames + 1), mode="same") == 0
+@pytest.mark.parametrize("rate", RATES)
+def test_running_like_support_keeps_its_peak_at_every_rate(rate):
+    """Half-sine support (0.2 s) and 0.18 s flights: every flight frame at g and the support peak
+    within 3 % of the truth (measured 0.983, 0.998, 1.000 at 30, 60, 120 Hz); the support's rms
+    error is below the low-pass's at 60 and 120 Hz and within 15 % of it at 30 Hz, where a
+    stance is 6 frames."""
+    flight_error, peak, rms, rms_filtered = _support_figures(rate, "half_sine")
+    assert flight_error < 1e-6
+    assert abs(peak - 1.0) < 0.03, peak
+    assert rms < (rms_filtered if rate >= 60.0 else 1.15 * rms_filtered)
 
 
-def test_flight_interiors_become_ballistic_and_support_is_untouched():
-    com, offset, raw_root, root, before, in_flight = _filtered_hops()
-    blend, taper = 10, 20  # half a period (the default before real runs) and one period of the 6 Hz cutoff at 120 Hz
-    interior = np.zeros_like(in_flight)
-    for a, b in flight_runs(in_flight, 3):
-        interior[a + blend + 1:b - blend - 1] = True  # beyond the blend and its stencil
-    assert np.abs(before[interior, 2] + G).max() > 0.05 * G  # the filter's ringing (the test can fail)
-    corrected, flights = ballistic_flights(root, raw_root, offset, in_flight, RATE, G, min_frames=5,
-                                           taper_frames=blend, gravity_rtol=0.3, support_taper_frames=taper)
-    assert len(flights) == len(flight_runs(in_flight, 5)) >= 3
-    _, after = position_derivatives(corrected + offset, RATE)
-    np.testing.assert_allclose(after[interior], np.tile([0.0, 0.0, -G], (interior.sum(), 1)), atol=1e-6)
-    far = _beyond(in_flight, taper)
-    np.testing.assert_array_equal(corrected[far], root[far])
-    # The blend frames keep part of the smear but never more than the filter gave.
-    assert np.abs(after[in_flight, 2] + G).max() <= np.abs(before[in_flight, 2] + G).max() + 1e-9
-    assert after[~in_flight, 2].min() > -G  # support still pushes
+@pytest.mark.parametrize("rate", RATES)
+def test_a_force_step_overshoots_by_less_than_half(rate):
+    """The box push (a force step at both events, the worst case for any smoother): the flights
+    are exact; the support's peak rings 31-47 % above the true one (1.31 at 120 Hz, as the
+    correction faded into support gave), a known limit (docs/decisions.md, "Flights and touch-down")."""
+    flight_error, peak, _, _ = _support_figures(rate, "box")
+    assert flight_error < 1e-6
+    assert 1.0 < peak < 1.5, peak
 
 
-def test_fully_ballistic_flights_move_the_smear_into_support():
-    com, offset, raw_root, root, before, in_flight = _filtered_hops()
-    _, truth = position_derivatives(com, RATE)
-    corrected, _ = ballistic_flights(root, raw_root, offset, in_flight, RATE, G, 5, taper_frames=0,
-                                     gravity_rtol=0.3, support_taper_frames=20)
-    _, after = position_derivatives(corrected + offset, RATE)
-    assert np.abs(after[in_flight, 2] + G).max() < 0.01 * G < 0.5 * G < np.abs(before[in_flight, 2] + G).max()
-    # ... at a price in support: the push (truly 1.2 g above gravity) overshoots (docs/decisions.md).
-    assert after[~in_flight, 2].max() > 1.4 * truth[~in_flight, 2].max()
+def test_the_smoother_has_the_filter_response():
+    """Without flights the smoother is a zero-phase low-pass with gain 1/sqrt(2) at the cutoff
+    and ``1 / (1 + lam (2 sin(pi f / fs))^6)`` elsewhere; a parabola passes unchanged."""
+    rate, cutoff = 120.0, 6.0
+    t = np.arange(2400) / rate
+    inner = slice(600, 1800)
+    lam = smoothing_weight(rate, cutoff, PENALTY_ORDER)
+    for frequency in (1.0, cutoff, 12.0, 20.0):
+        x = np.sin(2 * np.pi * frequency * t)
+        y = ballistic_smoothing(np.column_stack([x, x, x]), [], rate, cutoff, G)[:, 0]
+        gain = 1.0 / (1.0 + lam * (2 * np.sin(np.pi * frequency / rate)) ** (2 * PENALTY_ORDER))
+        assert np.sqrt(np.mean(y[inner] ** 2) / np.mean(x[inner] ** 2)) == pytest.approx(gain, abs=2e-3)
+        assert np.corrcoef(x[inner], y[inner])[0, 1] > 0.999  # no phase lag
+    assert gain < 0.01
+    assert 1.0 / (1.0 + lam * (2 * np.sin(np.pi * cutoff / rate)) ** 6) == pytest.approx(2 ** -0.5)
+    parabola = np.column_stack([t, t ** 2, 1.0 - 0.5 * G * t ** 2])
+    np.testing.assert_allclose(ballistic_smoothing(parabola, [], rate, cutoff, G), parabola, atol=1e-7)
 
 
-def test_running_support_keeps_its_force_at_the_default_settings():
-    """Running-like hops: a half-sine ground force (a smooth rise, as in running; the box above is
-    the worst case, a force step) and 0.18 s flights. With the schema's defaults (fully
-    ballistic flights) every flight frame falls at g, the support peak stays within 3 % of the
-    true one and the support is closer to the truth than the low-pass alone; the former
-    half-period blend leaves the flight edges off g (docs/decisions.md, "Running")."""
-    from torquelimits.dynamics.shard import DynamicsSettings
-
-    settings = DynamicsSettings.from_config({})
-    t, com, in_flight = hops(n_hops=5, support=0.2, flight=0.18, force="half_sine")
-    offset = np.column_stack([0.03 * np.sin(2 * np.pi * 2.6 * t), 0 * t, 0.02 * np.sin(2 * np.pi * 2.6 * t)])
-    root = lowpass(com - offset, RATE, settings.cutoff_hz)
-    inner = np.zeros_like(in_flight)
-    inner[30:-30] = True  # away from the clip's ends, where the low-pass has no data
-    _, truth = position_derivatives(com, RATE)
-    _, before = position_derivatives(root + offset, RATE)
-
-    def corrected(blend_periods):
-        frames = int(round(blend_periods * RATE / settings.cutoff_hz))
-        taper = int(round(settings.flight_taper_periods * RATE / settings.cutoff_hz))
-        fixed, _ = ballistic_flights(root, com - offset, offset, in_flight, RATE, G, 5, frames,
-                                     settings.flight_gravity_rtol, taper)
-        return position_derivatives(fixed + offset, RATE)[1]
-
-    after = corrected(settings.flight_blend_periods)
-    support_frames = ~in_flight & inner
-    stencil = in_flight & np.roll(in_flight, 1) & np.roll(in_flight, -1)  # the differences stay in flight
-    np.testing.assert_allclose(after[stencil & inner, 2], -G, atol=1e-6)
-    assert abs((after[support_frames, 2].max() + G) / (truth[support_frames, 2].max() + G) - 1.0) < 0.03
-    error = lambda a: np.sqrt(np.mean((a[support_frames, 2] - truth[support_frames, 2]) ** 2))  # noqa: E731
-    assert error(after) < error(before)
-    off_g = lambda a: np.mean(np.abs(a[stencil & inner, 2] + G) > 0.1 * G)  # noqa: E731
-    assert off_g(before) > 0.05 and off_g(corrected(0.5)) > 0.05 and off_g(after) == 0.0
-
-
-def test_a_flight_ending_at_the_clip_end_leaves_its_last_support_frames_alone():
-    """The fade of a flight's correction is cut short by the clip's end, never squeezed into
-    the support frames left there (it had put 0.76 g into the last three frames)."""
-    _, com, in_flight = hops()
+def test_a_flight_at_the_clip_end_stays_bounded():
+    """A clip that ends a few frames into a flight or after a touch-down: the last frames stay
+    within 2.5 g of the truth (the low-pass alone: up to 1.4 g; the correction faded into the
+    last support frames before had put 95 m/s^2 into a real run's)."""
+    rate = 120.0
+    _, com, in_flight = hops(rate)
     a, b = flight_runs(in_flight, 3)[-1]
-    com, in_flight = com[:b + 3], in_flight[:b + 3]
-    root = lowpass(com, RATE, 6.0)
-    corrected, flights = ballistic_flights(root, com, np.zeros_like(com), in_flight, RATE, G, 5, taper_frames=0,
-                                           gravity_rtol=0.3, support_taper_frames=20)
-    assert flights[-1] == (a, b)
-    _, before = position_derivatives(root, RATE)
-    _, after = position_derivatives(corrected, RATE)
-    assert np.abs(after[b:, 2] - before[b:, 2]).max() < 0.1 * G
+    for stop in (a + 2, a + 6, b + 2, b + 6):
+        part, mask = com[:stop], in_flight[:stop]
+        flights = accepted_flights(part[:, 2], mask, rate, G, 3, 0.3) if stop > a + 3 else [(a, stop)]
+        _, after = position_derivatives(ballistic_smoothing(part, flights, rate, 6.0, G), rate)
+        _, truth = position_derivatives(part, rate)
+        assert np.abs(after[-3:, 2] - truth[-3:, 2]).max() < 2.5 * G
 
 
 def test_supported_runs_without_contact_are_not_flights():
-    t = np.arange(240) / RATE
+    rate = 120.0
+    t = np.arange(240) / rate
     com = np.column_stack([1.2 * t, 0 * t, 1.0 + 0.02 * np.sin(2 * np.pi * t)])  # a walk: about 1 g support
     gap = (t > 0.8) & (t < 0.95)
-    root = lowpass(com, RATE, 6.0)
-    corrected, flights = ballistic_flights(root, com, np.zeros_like(com), gap, RATE, G, min_frames=5,
-                                           taper_frames=6, gravity_rtol=0.3, support_taper_frames=12)
-    assert flights == [] and np.array_equal(corrected, root)
-    # Too short a run is not touched either, whatever it looks like.
-    _, hop, in_flight = hops()
+    assert accepted_flights(com[:, 2], gap, rate, G, 5, 0.3) == []
+    # Too short a run is not a flight either, whatever it looks like.
+    _, hop, in_flight = hops(rate)
     short = in_flight & (np.cumsum(np.diff(np.concatenate([[0], in_flight.astype(int)])) == 1) == 1)
     short &= np.cumsum(short) <= 3
-    assert ballistic_flights(hop, hop, np.zeros_like(hop), short, RATE, G, 5, 6, 0.3, 12)[1] == []
+    assert accepted_flights(hop[:, 2], short, rate, G, 5, 0.3) == []
 
 
 @pytest.mark.slow

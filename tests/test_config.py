@@ -53,7 +53,7 @@ def test_defaults_fill_nested_sections_without_changing_the_schema():
     assert full["limits"]["grid"]["angle_bins"] == 5 and full["limits"]["grid"]["velocity_bins"] == 24
     assert full["limits"]["training"]["hidden_lower"] == [10, 5]
     assert full["dynamics"] == {"cutoff_hz": 6.0, "filter_order": 2, "gravity": 9.81, "ballistic_flight": True,
-                                "flight_min_s": 0.04, "flight_blend_periods": 0.0, "flight_taper_periods": 1.0,
+                                "flight_min_s": 0.04,
                                 "flight_gravity_rtol": 0.3}
     assert complete_config({})["limits"]["grid"]["angle_bins"] == 29
     assert config_schema() == before

@@ -197,7 +197,7 @@ def test_contact_jacobian_rejects_mismatched_shapes() -> None:
 
 
 def test_hysteresis_keeps_held_runs_that_contain_a_seed() -> None:
-    from torquelimits.dynamics.contacts import hysteresis
+    from torquelimits.dynamics.contact_events import hysteresis
 
     seeds = np.array([[0, 0, 0, 1, 0, 0, 0, 0, 0, 0], [0, 0, 0, 0, 0, 0, 0, 0, 0, 0]], bool).T
     held = np.array([[0, 1, 1, 1, 1, 0, 1, 1, 0, 0], [1, 1, 1, 1, 0, 0, 0, 0, 0, 0]], bool).T
@@ -228,7 +228,7 @@ def test_hysteresis_keeps_a_running_stance_whole() -> None:
     Only mid-stance is strictly low and slow; the release test (low, horizontally slow,
     vertically below 1.2 m/s) keeps touch-down and push-off, and not the swing that follows.
     """
-    from torquelimits.dynamics.contacts import hysteresis
+    from torquelimits.dynamics.contact_events import hysteresis
 
     rate = 120.0
     t = np.arange(60) / rate
@@ -246,7 +246,7 @@ def test_hysteresis_keeps_a_running_stance_whole() -> None:
 
 
 def test_release_into_flights_extends_contacts_only_where_no_point_is_in_contact() -> None:
-    from torquelimits.dynamics.contacts import hysteresis, release_into_flights
+    from torquelimits.dynamics.contact_events import hysteresis, release_into_flights
 
     # Point 0: a foot landing (loose from frame 1, held from 3, seeded at 4) while point 1, the
     # other foot, pushes off until frame 1; then point 0 lifts off at 7 (loose to frame 8).
@@ -266,3 +266,56 @@ def test_release_into_flights_extends_contacts_only_where_no_point_is_in_contact
     np.testing.assert_array_equal(release_into_flights(seeds, walk_held, loose), hysteresis(seeds, walk_held))
     with pytest.raises(ValueError, match="loose"):
         release_into_flights(seeds, held, loose[:5])
+
+
+def test_touch_downs_reach_back_over_the_landing_frames_that_lead_into_a_contact() -> None:
+    from torquelimits.dynamics.contact_events import touch_downs
+
+    active = np.array([[0, 0, 0, 0, 1, 1, 0, 0, 0, 0], [0, 0, 0, 0, 0, 0, 0, 0, 1, 1]], bool).T
+    landing = np.array([[1, 0, 1, 1, 0, 0, 1, 1, 0, 0], [0, 1, 1, 1, 0, 0, 1, 0, 0, 0]], bool).T
+    got = touch_downs(active, landing)
+    # Point 0: frames 2-3 lead into its contact (frame 0 is cut off by frame 1; 6-7 come after it);
+    # point 1: frames 1-3 end before a gap, so only its own contact stays.
+    np.testing.assert_array_equal(got[:, 0], [0, 0, 1, 1, 1, 1, 0, 0, 0, 0])
+    np.testing.assert_array_equal(got[:, 1], active[:, 1])
+    with pytest.raises(ValueError, match="landing"):
+        touch_downs(active, landing[:5])
+
+
+def _landing_foot(rate: float, touch_down: float = 0.2):
+    """A heel braking into the ground, then planted (T, 1, 3): the true touch-down at ``touch_down`` s.
+
+    Before touch-down the heel comes down at 0.6 m/s and brakes from 5 m/s at 60 m/s^2 (a
+    running heel at 60 Hz loses 1-1.5 m/s a frame), reaching the ground at 1.3 m/s (the plates
+    load while the heel still slides); it then stops within 30 ms and stays; the swing before
+    is high.
+    """
+    t = np.arange(int(round(0.5 * rate))) / rate
+    before = t < touch_down
+    vx = np.where(before, np.minimum(5.0, 1.3 + 60.0 * (touch_down - t)), np.maximum(0.0, 1.3 - 45.0 * (t - touch_down)))
+    vz = np.where(before, -0.6, 0.0)
+    x = np.concatenate([[0.0], np.cumsum((vx[1:] + vx[:-1]) / 2) / rate])
+    z = np.where(before, 0.6 * (touch_down - t), 0.0) + 0.005
+    return t, np.column_stack([x, 0 * t, z])[:, None, :], np.column_stack([vx, 0 * t, vz])[:, None, :]
+
+
+@pytest.mark.parametrize("rate", [30.0, 60.0, 120.0])
+def test_a_braking_landing_starts_within_a_frame_of_touch_down(rate: float) -> None:
+    """With the defaults the contact starts within 17 ms of the true touch-down (one frame at 30
+    and 60 Hz, two at 120 Hz: the heel is below the landing speed 2.3 m/s there); without the
+    landing test (landing_speed_tol None) it starts later, 1-2 frames after the truth."""
+    from torquelimits.dynamics.contact_events import contact_flags
+
+    t, points, velocity = _landing_foot(rate)
+    truth = int(np.ceil(0.2 * rate - 1e-9))
+    start = lambda flags: int(np.flatnonzero(flags[:, 0])[0])  # noqa: E731
+    found = start(contact_flags(points, velocity, 0.0))
+    assert abs(found - truth) <= max(1, round(0.017 * rate))
+    assert start(contact_flags(points, velocity, 0.0, landing_speed_tol=None)) > max(found, truth)
+    # A swing foot skimming the floor just as fast but not braking into it is not landing.
+    skim = velocity.copy()
+    skim[:, 0, 0] = 2.0
+    skim[:, 0, 2] = 0.0
+    low = points.copy()
+    low[:, 0, 2] = 0.01
+    assert not contact_flags(low, skim, 0.0).any()

@@ -11,8 +11,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from torquelimits.dynamics.contacts import (MIN_PLANTED_FRAMES, detect_contacts, estimate_ground, hysteresis,
-                                            sole_offsets)
+from torquelimits.dynamics.contact_events import hysteresis
+from torquelimits.dynamics.contacts import MIN_PLANTED_FRAMES, detect_contacts, estimate_ground, sole_offsets
 
 RATE = 120.0
 #: True sole points in the foot frame (x forward, z up), m: heel, ball, toe.

@@ -77,8 +77,6 @@ properties:
       gravity: {type: number, exclusiveMinimum: 0, default: 9.81, description: m/s^2, acting along -Z.}
       ballistic_flight: {type: boolean, default: true, description: "Flight phases (no contact, unfiltered centre of mass falling at g) get the ballistic centre of mass instead of the low-passed one (docs/decisions.md, Physics fidelity)."}
       flight_min_s: {type: number, minimum: 0, default: 0.04, description: "s: shortest run of frames without contact treated as a flight."}
-      flight_blend_periods: {type: number, minimum: 0, default: 0.0, description: "Frames at each end of a flight over which the acceleration blends from the filtered one to ballistic, in periods of cutoff_hz (0: the whole flight is ballistic; 0.5 was the default before real runs were measured: docs/decisions.md, Running)."}
-      flight_taper_periods: {type: number, minimum: 0, default: 1.0, description: "Support frames next to a flight over which the correction fades out, in periods of cutoff_hz."}
       flight_gravity_rtol: {type: number, exclusiveMinimum: 0, default: 0.3, description: "A run without contact is a flight if a free quadratic fit of its unfiltered centre of mass falls at g within this share of g."}
   contacts:
     type: object
@@ -94,7 +92,8 @@ properties:
       release_height_tol: {type: number, exclusiveMinimum: 0, default: 0.04, description: "m: a contact, once made, lasts (forwards and backwards in time) while the point stays this low (hysteresis; docs/decisions.md)."}
       release_speed_tol: {type: number, exclusiveMinimum: 0, default: 0.6, description: "m/s: and its horizontal speed this low (its 3-D speed when release_vertical_speed_tol is null)."}
       release_vertical_speed_tol: {type: [number, "null"], exclusiveMinimum: 0, default: 1.2, description: "m/s: and its vertical speed this low; null = release_speed_tol bounds the 3-D speed (release = contact thresholds: no hysteresis)."}
-      flight_release_speed_tol: {type: [number, "null"], exclusiveMinimum: 0, default: 0.8, description: "m/s: on frames the release test leaves with no contact at all, a contact also lasts while its point's horizontal speed is this low (with release_height_tol and release_vertical_speed_tol): such a frame must be ballistic, and at running touch-down the low-passed foot still moves 0.6-0.9 m/s (dynamics.contacts.release_into_flights; docs/decisions.md, Running); null = off."}
+      flight_release_speed_tol: {type: [number, "null"], exclusiveMinimum: 0, default: 0.8, description: "m/s: on frames the release test leaves with no contact at all, a contact also lasts while its point's horizontal speed is this low (with release_height_tol and release_vertical_speed_tol): such a frame must be ballistic, and at running touch-down the low-passed foot still moves 0.6-0.9 m/s (dynamics.contact_events.release_into_flights; docs/decisions.md, Flights and touch-down); null = off."}
+      landing_speed_tol: {type: [number, "null"], exclusiveMinimum: 0, default: 2.5, description: "m/s: a contact also starts earlier, over the frames that lead without a break into it in which its point is low (release_height_tol or its planted height), not rising, slowing horizontally and slower than this: a landing foot is loaded while it brakes (dynamics.contact_events.touch_downs; docs/decisions.md, Flights and touch-down); null = off."}
       mu: {type: number, exclusiveMinimum: 0, default: 1.0, description: Friction coefficient (paper).}
       sides: {type: integer, minimum: 3, default: 4, description: Sides of the friction pyramid (paper).}
   qp:
@@ -109,7 +108,7 @@ properties:
       solver_options: {type: [object, "null"], default: null, description: Options passed to the plugin (null = the module's defaults for the solver).}
       force_tol: {type: number, exclusiveMinimum: 0, default: 0.1, description: Largest certified force error (N) of a frame called ok.}
       infeasible_rtol: {type: number, minimum: 0, default: 0.1, description: Unexplained share of the root wrench above which a frame is infeasible.}
-      infeasible_floor_bw: {type: number, minimum: 0, default: 1.0, description: "Body weights: the share is taken of max(|root wrench|, this x body weight), so a nearly unloaded frame at touch-down or push-off has the bound of a flight frame (10 % of body weight); 0 = the frame's own wrench alone (docs/decisions.md, Running)."}
+      infeasible_floor_bw: {type: number, minimum: 0, default: 1.0, description: "Body weights: the share is taken of max(|root wrench|, this x body weight), so a nearly unloaded frame at touch-down or push-off has the bound of a flight frame (10 % of body weight); 0 = the frame's own wrench alone (docs/decisions.md, Flights and touch-down)."}
       split: {enum: [min_effort, min_norm], default: min_effort, description: "Double-support split: min_effort = root residual first, then weighted ||leg joint torques||^2; min_norm = the paper's eps||lambda||^2 only (docs/decisions.md)."}
       effort_weight: {type: number, exclusiveMinimum: 0, default: 3.0e-4, description: "Weight of ||joint torques||^2 ((N m)^2) against ||root residual||^2 in the min_effort split."}
       effort_strength:

@@ -8,9 +8,10 @@ The body mesh's sole does not sit where the subject's sole sits, and not by the 
 at heel and ball, so each sole point can be tested against its own planted height above that
 plane (:func:`sole_offsets`).
 
-Over 400 lines: the ground, the sole offsets, the contact test and its hysteresis are one
-chain of decisions on the same point heights and speeds, and the pyramid and contact
-Jacobian are the contact model the QP takes; splitting them would scatter one contact model.
+Over 400 lines: the ground, the sole offsets and the contact test are one chain of decisions
+on the same point heights and speeds, and the pyramid and contact Jacobian are the contact
+model the QP takes; splitting them would scatter one contact model. How the per-frame test
+becomes contact events in time (hysteresis, touch-down) is :mod:`~torquelimits.dynamics.contact_events`.
 
 Friction model (issue 4): each contact ``c`` has a pyramid basis
 ``B_c = [n, d_1, ..., d_k]`` (3, 1 + k) and coefficients ``lambda_c >= 0`` with
@@ -37,8 +38,6 @@ __all__ = [
     "estimate_ground",
     "sole_offsets",
     "detect_contacts",
-    "hysteresis",
-    "release_into_flights",
     "pyramid_basis",
     "contact_jacobian",
 ]
@@ -48,7 +47,7 @@ _CONTACTS = config_section("contacts")
 #: Fewest planted frames from which a height is estimated (the ground's percentile, a sole
 #: point's planted height); with fewer, the estimate falls back (all frames; no offset). A
 #: running foot is flat and still on only 6-9 frames of a stance at 120 Hz (CMU 09_03), so 10
-#: left a one-stride run without planted heights (docs/decisions.md, "Running").
+#: left a one-stride run without planted heights (docs/decisions.md, "Flights and touch-down").
 MIN_PLANTED_FRAMES = 5
 
 
@@ -343,74 +342,6 @@ def detect_contacts(
         horizontal = velocity[..., 0] ** 2 + velocity[..., 1] ** 2
         slow = (horizontal <= speed_tol * speed_tol) & (np.abs(velocity[..., 2]) <= vertical_speed_tol)
     return near_ground & slow
-
-
-def hysteresis(seeds: NDArray[np.bool_], held: NDArray[np.bool_]) -> NDArray[np.bool_]:
-    """Contact flags with hysteresis: the runs of ``held`` frames that contain a ``seeds`` frame.
-
-    Per point, a contact starts only where the strict test holds (``seeds``: low and slow,
-    :func:`detect_contacts`) and then lasts, forwards and backwards in time, for as long as the
-    looser release test holds (``held``, the same test with the release thresholds). Why: a
-    low-pass filtered foot decelerates before touch-down and accelerates after take-off over
-    several frames, so a single threshold cuts stance short at both ends, and those frames
-    become "flight" frames whose root is not ballistic; a looser threshold alone would flag
-    swing points skimming the floor. (Measured, docs/decisions.md: off by default, i.e. the
-    ``contacts.release_*`` keys equal the contact thresholds.) The two-threshold (Schmitt-trigger) rule is the usual
-    cure for chattering event detection on noisy kinematics (e.g. O'Connor et al. 2007, Gait &
-    Posture 25:469, detect gait events on a filtered foot velocity with a threshold band).
-
-    Parameters
-    ----------
-    seeds, held : (T, P) bool; ``seeds`` should imply ``held`` (it is or-ed in)
-
-    Returns
-    -------
-    (T, P) bool
-    """
-    seeds = np.asarray(seeds, dtype=bool)
-    held = np.asarray(held, dtype=bool) | seeds
-    if seeds.shape != held.shape or seeds.ndim != 2:
-        raise ValueError(f"seeds {seeds.shape} and held {held.shape} must be the same (T, P) shape")
-    n_frames = held.shape[0]
-    # Label the runs of held frames per point (a new label wherever held switches on), then keep
-    # the runs that contain a seed.
-    starts = held & ~np.vstack([np.zeros((1, held.shape[1]), bool), held[:-1]])
-    labels = np.cumsum(starts, axis=0) + np.arange(held.shape[1]) * (n_frames + 1)
-    labels = np.where(held, labels, -1)
-    seeded = np.unique(labels[seeds])
-    return held & np.isin(labels, seeded)
-
-
-def release_into_flights(seeds: NDArray[np.bool_], held: NDArray[np.bool_],
-                         loose: NDArray[np.bool_]) -> NDArray[np.bool_]:
-    """:func:`hysteresis` whose contacts also last through the frames it leaves with no contact
-    at all while the looser test ``loose`` holds.
-
-    Why: a frame without any contact must be ballistic (:mod:`~torquelimits.dynamics.flight`
-    makes it so), so there a low foot next to its stance is more likely still (or already)
-    loaded than the body flying. At running touch-down the low-passed foot still moves
-    0.6-0.9 m/s horizontally for 2-3 frames (120 Hz) in which the unfiltered centre of mass
-    already decelerates at about one body weight; with the ordinary release test those frames
-    are a ballistic flight and their impulse is pressed into the stance that follows. A frame
-    in which another point is in contact (a walk's double support) is never extended, so walks
-    are unchanged. Measured in docs/decisions.md ("Running").
-
-    Parameters
-    ----------
-    seeds, held : (T, P) bool, as for :func:`hysteresis`
-    loose : (T, P) bool, the release test with a looser speed bound; it counts only on the
-        frames :func:`hysteresis` leaves without any contact
-
-    Returns
-    -------
-    (T, P) bool
-    """
-    active = hysteresis(seeds, held)
-    loose = np.asarray(loose, dtype=bool)
-    if loose.shape != active.shape:
-        raise ValueError(f"loose {loose.shape} must have the shape of seeds {active.shape}")
-    flight = ~active.any(axis=1)
-    return hysteresis(seeds, np.asarray(held, dtype=bool) | (loose & flight[:, None]))
 
 
 class PyramidBasis(NamedTuple):

@@ -6,7 +6,7 @@ This module only ties the pieces together, in the order of the paper's Section 4
 2. contact candidates of the body model moved by forward kinematics, the clip's ground
    plane (:func:`~torquelimits.dynamics.contacts.estimate_ground`) and the contact flags
    (:func:`~torquelimits.dynamics.contacts.detect_contacts`), then flight phases made ballistic
-   (:func:`~torquelimits.dynamics.flight.ballistic_flights`);
+   (:func:`~torquelimits.dynamics.flight.ballistic_smoothing`);
 3. :func:`~torquelimits.dynamics.rnea.rnea` without contacts: the root wrench ``M[0:6,:] q̈ + C[0:6]``
    that the ground must supply;
 4. :func:`~torquelimits.dynamics.qp.solve_contact_forces`: friction-pyramid forces per frame;
@@ -30,9 +30,9 @@ from torquelimits.core.canonical import side_of
 from torquelimits.core.config import config_section
 from torquelimits.core.motion import Motion, MotionError, Skeleton, forward_kinematics
 from torquelimits.core.tables import CLIP_SUMMARY, REJECTED_CLIPS
-from torquelimits.dynamics.contacts import (GroundPlane, detect_contacts, estimate_ground, hysteresis,
-                                           release_into_flights, sole_offsets)
-from torquelimits.dynamics.flight import ballistic_flights, flight_runs
+from torquelimits.dynamics.contact_events import contact_flags
+from torquelimits.dynamics.contacts import GroundPlane, estimate_ground, sole_offsets
+from torquelimits.dynamics.flight import accepted_flights, ballistic_smoothing, flight_runs
 from torquelimits.dynamics.kinematics import Kinematics, KinematicsError, joint_kinematics, position_derivatives
 from torquelimits.dynamics.qp import (QP_SOLVER_KEYS, STATUS_FAILED, STATUS_INFEASIBLE, STATUS_NO_CONTACT,
                                        QPSolverSettings, solve_contact_forces)
@@ -73,8 +73,6 @@ class DynamicsSettings:
     gravity: float
     ballistic_flight: bool
     flight_min_s: float
-    flight_blend_periods: float
-    flight_taper_periods: float
     flight_gravity_rtol: float
     height_tol: float
     speed_tol: float
@@ -86,6 +84,7 @@ class DynamicsSettings:
     release_speed_tol: float
     release_vertical_speed_tol: float | None
     flight_release_speed_tol: float | None
+    landing_speed_tol: float | None
     mu: float
     sides: int
     qp_solver: QPSolverSettings
@@ -183,16 +182,10 @@ def clip_contacts(motion: Motion, body: BodyModel, settings: DynamicsSettings,
             offsets = sole_offsets(points, velocity, ground, np.array(feet, dtype=np.int64),
                                    settings.speed_tol, settings.height_tol, settings.sole_offset_max,
                                    settings.ground_percentile)
-        seeds = detect_contacts(points, velocity, ground, settings.height_tol, settings.speed_tol, None, offsets,
-                                settings.sole_height_tol)
-        held = detect_contacts(points, velocity, ground, settings.release_height_tol, settings.release_speed_tol,
-                               settings.release_vertical_speed_tol, offsets, settings.sole_height_tol)
-        if settings.flight_release_speed_tol is None:
-            active = hysteresis(seeds, held)
-        else:
-            active = release_into_flights(seeds, held, detect_contacts(
-                points, velocity, ground, settings.release_height_tol, settings.flight_release_speed_tol,
-                settings.release_vertical_speed_tol, offsets, settings.sole_height_tol))
+        active = contact_flags(points, velocity, ground, offsets, **{
+            key: getattr(settings, key) for key in ("height_tol", "speed_tol", "release_height_tol", "release_speed_tol",
+                                                    "release_vertical_speed_tol", "flight_release_speed_tol",
+                                                    "landing_speed_tol", "sole_height_tol")})
     if settings.ballistic_flight and settings.cutoff_hz is not None:
         with timed(timings, "kinematics"):
             kin, points = _ballistic(motion, body, settings, kin, points, positions, orientations, active)
@@ -201,27 +194,34 @@ def clip_contacts(motion: Motion, body: BodyModel, settings: DynamicsSettings,
 
 def _ballistic(motion: Motion, body: BodyModel, settings: DynamicsSettings, kin: Kinematics, points: np.ndarray,
                positions: np.ndarray, orientations: np.ndarray, active: np.ndarray) -> tuple[Kinematics, np.ndarray]:
-    """Kinematics and contact points with ballistic flight phases (:func:`ballistic_flights`)."""
+    """Kinematics and contact points of a clip whose flights fall at g (:func:`ballistic_smoothing`).
+
+    Only the root translation changes: the centre of mass relative to the root (the filtered
+    rotations' internal motion) is kept, the centre of mass itself is refitted to the
+    unfiltered data with the flights ballistic.
+    """
     rate = motion.frame_rate
-    flight = ~active.any(axis=1)
     min_frames = max(3, int(np.ceil(settings.flight_min_s * rate)))
-    runs = flight_runs(flight, min_frames)
+    runs = flight_runs(~active.any(axis=1), min_frames)
     if not runs:
         return kin, points
-    # The centre of mass is needed on the candidate flights and the frame either side only.
-    frames = np.unique(np.concatenate([np.arange(max(a - 1, 0), min(b + 1, len(flight))) for a, b in runs]))
     mass = np.asarray(body.mass, dtype=float)
-    offset = np.zeros_like(kin.root_position)
-    offset[frames] = (np.einsum("tja,j->ta", positions[frames], mass)
-                      + np.einsum("tjab,jb->ta", orientations[frames], mass[:, None] * np.asarray(body.com, dtype=float))
-                      ) / mass.sum() - kin.root_position[frames]
-    root, flights = ballistic_flights(
-        kin.root_position, motion.root_position, offset, flight, rate, settings.gravity, min_frames=min_frames,
-        taper_frames=int(round(settings.flight_blend_periods * rate / settings.cutoff_hz)),
-        support_taper_frames=int(round(settings.flight_taper_periods * rate / settings.cutoff_hz)),
-        gravity_rtol=settings.flight_gravity_rtol)
+
+    def com_offset(frames: np.ndarray) -> np.ndarray:  # whole-body centre of mass minus the root
+        return (np.einsum("tja,j->ta", positions[frames], mass)
+                + np.einsum("tjab,jb->ta", orientations[frames], mass[:, None] * np.asarray(body.com, dtype=float))
+                ) / mass.sum() - kin.root_position[frames]
+
+    raw_height = np.zeros(len(active))
+    candidates = np.concatenate([np.arange(a, b) for a, b in runs])
+    raw_height[candidates] = motion.root_position[candidates, 2] + com_offset(candidates)[:, 2]
+    flights = accepted_flights(raw_height, ~active.any(axis=1), rate, settings.gravity, min_frames,
+                               settings.flight_gravity_rtol)
     if not flights:
         return kin, points
+    offset = com_offset(np.arange(len(active)))
+    com = ballistic_smoothing(motion.root_position + offset, flights, rate, settings.cutoff_hz, settings.gravity)
+    root = com - offset
     velocity, acceleration = position_derivatives(root, rate)
     shift = root - kin.root_position
     kin = dataclasses.replace(kin, root_position=root, root_velocity=velocity, root_acceleration=acceleration)
