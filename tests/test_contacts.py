@@ -301,17 +301,17 @@ def _landing_foot(rate: float, touch_down: float = 0.2):
 
 @pytest.mark.parametrize("rate", [30.0, 60.0, 120.0])
 def test_a_braking_landing_starts_within_a_frame_of_touch_down(rate: float) -> None:
-    """With the defaults the contact starts within 17 ms of the true touch-down (one frame at 30
-    and 60 Hz, two at 120 Hz: the heel is below the landing speed 2.3 m/s there); without the
-    landing test (landing_speed_tol None) it starts later, 1-2 frames after the truth."""
+    """With the defaults the contact starts at the true touch-down or up to 17 ms before it (one
+    frame at 30 and 60 Hz, two at 120 Hz: the heel is below the landing speed, 2.3 m/s, there);
+    without the landing test (landing_speed_tol None) it starts 1-2 frames late."""
     from torquelimits.dynamics.contact_events import contact_flags
 
     t, points, velocity = _landing_foot(rate)
     truth = int(np.ceil(0.2 * rate - 1e-9))
     start = lambda flags: int(np.flatnonzero(flags[:, 0])[0])  # noqa: E731
     found = start(contact_flags(points, velocity, 0.0))
-    assert abs(found - truth) <= max(1, round(0.017 * rate))
-    assert start(contact_flags(points, velocity, 0.0, landing_speed_tol=None)) > max(found, truth)
+    assert truth - max(1, round(0.017 * rate)) <= found <= truth  # never late, at most 17 ms early
+    assert start(contact_flags(points, velocity, 0.0, landing_speed_tol=None)) > truth
     # A swing foot skimming the floor just as fast but not braking into it is not landing.
     skim = velocity.copy()
     skim[:, 0, 0] = 2.0
