@@ -2,12 +2,15 @@
 from __future__ import annotations
 
 import json
+import os
 import runpy
 from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
 import pandas as pd
+
+from torquelimits.core.digests import write_hash_record
 
 SCRIPTS = Path(__file__).resolve().parents[1] / "workflow" / "scripts"
 JOINTS = {"knee": {"kind": "hinge", "sides": {"left": "knee_left", "right": "knee_right"}},
@@ -64,20 +67,36 @@ def run_limits_script(tmp: Path, limits: dict, tag: str, bodies: list[str] | Non
 
     ``config`` entries are added to the pipeline config (``{"limits": ..., "body": ...}``).
     """
-    receipt = tmp / f"receipt_{tag}.json"
-    config = {"limits": limits, "body": {"density": 1000}, **config}
+    job = run_limits_job(tmp, limits, tag, bodies, **config)
+    return run_package_step(tmp, limits, tag, job, bodies, **config)
+
+
+def _pipeline_config(tmp: Path, limits: dict, config: dict) -> dict:
+    """The pipeline config of the limits scripts: ``tmp`` is the results folder."""
+    return {"limits": limits, "body": {"density": 1000}, "results": str(tmp), **config}
+
+
+def run_limits_job(tmp: Path, limits: dict, tag: str, bodies: list[str] | None = None, **config) -> Path:
+    """``limits_joints.py`` for one job of every joint (samples ``tmp/samples.parquet``); its folder."""
     samples = [str(tmp / "samples.parquet")]
     job = tmp / f"jobs_{tag}" / "0"
     snakemake = SimpleNamespace(
         input=SimpleNamespace(samples=samples, bodies=bodies or []),
-        params=SimpleNamespace(joints=list(limits["joints"]), limits=limits, config=config,
+        params=SimpleNamespace(joints=list(limits["joints"]), limits=limits, config=_pipeline_config(tmp, limits, config),
                                files={"synthetic": samples}, corpora=["synthetic"]),
         output=SimpleNamespace(parts=str(job)), log=[str(tmp / f"limits_job_{tag}.log")])
     runpy.run_path(str(SCRIPTS / "limits_joints.py"), init_globals={"snakemake": snakemake})
+    return job
+
+
+def run_package_step(tmp: Path, limits: dict, tag: str, job: Path, bodies: list[str] | None = None,
+                     **config) -> dict:
+    """``build_limits.py`` on the parts of limits job folder ``job``; the receipt."""
+    receipt = tmp / f"receipt_{tag}.json"
     snakemake = SimpleNamespace(
-        input=SimpleNamespace(jobs=[str(job)], samples=samples, manifests=[str(tmp / "manifest.parquet")],
-                              bodies=bodies or []),
-        params=SimpleNamespace(limits=limits, config=config, corpora=["synthetic"],
+        input=SimpleNamespace(jobs=[str(job)], samples=[str(tmp / "samples.parquet")],
+                              manifests=[str(tmp / "manifest.parquet")], bodies=bodies or []),
+        params=SimpleNamespace(limits=limits, config=_pipeline_config(tmp, limits, config), corpora=["synthetic"],
                                parts=[str(job / joint) for joint in limits["joints"]]),
         output=SimpleNamespace(receipt=str(receipt)), log=[str(tmp / "limits.log")])
     runpy.run_path(str(SCRIPTS / "build_limits.py"), init_globals={"snakemake": snakemake})
@@ -85,8 +104,10 @@ def run_limits_script(tmp: Path, limits: dict, tag: str, bodies: list[str] | Non
 
 
 def write_inputs(tmp: Path, samples: pd.DataFrame, with_bodies: bool = False) -> list[str]:
-    """Samples, corpus manifest and (optionally) a body table in ``tmp``; the body files."""
+    """Samples, corpus manifest and (optionally) a body table in ``tmp``, the samples and body
+    tables with their digest records as the workflow's writers leave them; the body files."""
     samples.to_parquet(tmp / "samples.parquet", index=False)
+    write_hash_record(tmp / "samples.parquet", writer="dynamics")
     pd.DataFrame({"clip_id": ["c2", "c1"], "path": ["/x/c2.bvh", "/x/c1.bvh"],
                   "sha256": ["b" * 64, "a" * 64]}).to_parquet(tmp / "manifest.parquet", index=False)
     if not with_bodies:
@@ -94,6 +115,7 @@ def write_inputs(tmp: Path, samples: pd.DataFrame, with_bodies: bool = False) ->
     pd.DataFrame([{"subject": s, "segment": seg, "total_mass": m, "height": h}
                   for s, (m, h) in SUBJECT_SIZES.items() for seg in ("pelvis", "knee_left")]).to_parquet(
         tmp / "segments.parquet", index=False)
+    write_hash_record(tmp / "segments.parquet", writer="body_merge")
     return [str(tmp / "segments.parquet")]
 
 
@@ -102,3 +124,27 @@ def build_small_package(tmp: Path) -> Path:
     bodies = write_inputs(tmp, synthetic_samples(two_subjects=True), with_bodies=True)
     receipt = run_limits_script(tmp, small_limits(tmp / "models"), "small", bodies)
     return Path(receipt["path"])
+
+
+def flip_byte(path: Path, in_column: bool = False, keep_mtime: bool = False) -> int:
+    """Flip one bit of a file: in its middle, or (``in_column``, a Parquet file) in the middle of
+    the compressed data of its largest column chunk, as a disk fault would. ``keep_mtime``: the
+    size and mtime stay as they were (an edit followed by ``touch -r``). Returns the offset."""
+    path = Path(path)
+    info = path.stat()
+    data = bytearray(path.read_bytes())
+    offset = len(data) // 2
+    if in_column:
+        import pyarrow.parquet as pq
+
+        meta = pq.ParquetFile(path).metadata
+        chunk = max((meta.row_group(g).column(c) for g in range(meta.num_row_groups)
+                     for c in range(meta.num_columns)), key=lambda c: c.total_compressed_size)
+        assert chunk.compression != "UNCOMPRESSED", chunk
+        offset = chunk.data_page_offset + chunk.total_compressed_size // 2
+    data[offset] ^= 0x01
+    path.chmod(0o644)
+    path.write_bytes(bytes(data))
+    if keep_mtime:
+        os.utime(path, ns=(info.st_atime_ns, info.st_mtime_ns))
+    return offset

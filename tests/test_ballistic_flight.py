@@ -16,6 +16,7 @@ import pytest
 from torquelimits.dynamics.flight import (PENALTY_ORDER, accepted_flights, ballistic_smoothing, flight_runs,
                                          smoothing_weight)
 from torquelimits.dynamics.kinematics import lowpass, position_derivatives
+from torquelimits.dynamics.shard import DynamicsSettings
 
 G = 9.81
 RATES = (30.0, 60.0, 120.0)
@@ -46,13 +47,14 @@ def hops(rate: float, n_hops: int = 5, support: float = 0.25, flight: float = 0.
     return t, np.column_stack([1.5 * t, np.zeros_like(t), 1.0 + z]), in_flight
 
 
-def _support_figures(rate: float, force: str):
-    """(flight error max |a_z + g|, support peak ratio, support rms error, the low-pass's rms error)."""
+def _support_figures(rate: float, force: str, cutoff: float = 6.0):
+    """(flight error max |a_z + g|, support peak ratio, support rms error, the low-pass's rms error),
+    the smoother at ``cutoff`` Hz against the 6 Hz low-pass."""
     support, flight = (0.2, 0.18) if force == "half_sine" else (0.25, 0.3)
     t, com, in_flight = hops(rate, support=support, flight=flight, force=force)
     flights = accepted_flights(com[:, 2], in_flight, rate, G, 3, 0.3)
     assert flights == flight_runs(in_flight, 3)  # every true flight is accepted
-    smooth = ballistic_smoothing(com, flights, rate, 6.0, G)
+    smooth = ballistic_smoothing(com, flights, rate, cutoff, G)
     _, after = position_derivatives(smooth, rate)
     _, truth = position_derivatives(com, rate)
     _, filtered = position_derivatives(lowpass(com, rate, 6.0), rate)
@@ -78,11 +80,24 @@ def test_running_like_support_keeps_its_peak_at_every_rate(rate):
 @pytest.mark.parametrize("rate", RATES)
 def test_a_force_step_overshoots_by_less_than_half(rate):
     """The box push (a force step at both events, the worst case for any smoother): the flights
-    are exact; the support's peak rings 31-47 % above the true one (1.31 at 120 Hz, as the
-    correction faded into support gave), a known limit (docs/decisions.md, "Flights and touch-down")."""
-    flight_error, peak, _, _ = _support_figures(rate, "box")
+    are exact; the support's peak rings 26-47 % above the true one (at the default 4 Hz
+    1.26-1.29, at 6 Hz 1.31-1.47; the correction faded into support before gave 1.31 at 120
+    Hz), a known limit (docs/decisions.md, "Flights and touch-down")."""
+    for cutoff in (6.0, DynamicsSettings.from_config({}).flight_cutoff_hz):
+        flight_error, peak, _, _ = _support_figures(rate, "box", cutoff)
+        assert flight_error < 1e-6
+        assert 1.0 < peak < 1.5, (cutoff, peak)
+
+
+@pytest.mark.parametrize("rate", RATES)
+def test_the_default_flight_cutoff_keeps_a_running_stance(rate):
+    """At the default ``dynamics.flight_cutoff_hz`` (4 Hz) a 0.2 s half-sine stance peaks at
+    0.94-0.96 of the truth (6 Hz: 0.98-1.00), the price of rejecting the body model's
+    centre-of-mass noise on real runs (docs/decisions.md, "Flights and touch-down")."""
+    cutoff = DynamicsSettings.from_config({}).flight_cutoff_hz
+    flight_error, peak, _, _ = _support_figures(rate, "half_sine", cutoff)
     assert flight_error < 1e-6
-    assert 1.0 < peak < 1.5, peak
+    assert 0.93 < peak < 1.0, peak
 
 
 def test_the_smoother_has_the_filter_response():
@@ -135,7 +150,7 @@ def test_supported_runs_without_contact_are_not_flights():
 @pytest.mark.slow
 def test_cmu_hops_flight_frames_are_feasible(shared_dir):
     from torquelimits.body.subjects import SubjectInfo, build_subject_model
-    from torquelimits.dynamics.shard import DynamicsSettings, clip_dynamics
+    from torquelimits.dynamics.shard import clip_dynamics
     from torquelimits.ingest.corpus import read_clip
     from tests.conftest import CMU_CORPUS
 

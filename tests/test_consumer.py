@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import re
 import shutil
 import subprocess
 import sys
@@ -9,6 +10,8 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+import pyarrow as pa
+import pyarrow.parquet as pq
 import pytest
 
 import torquelimits
@@ -75,6 +78,53 @@ def test_a_flipped_byte_fails_load_and_verify(small_package, tmp_path, capsys):
     (copy / "grids_normalised.parquet").unlink()  # a partial package
     with pytest.raises(PackageIntegrityError, match="missing grids_normalised.parquet"):
         torquelimits.load(copy)
+
+
+def test_load_and_verify_refuse_links_and_entries_outside_the_package(small_package, tmp_path, capsys):
+    from torquelimits.package.integrity import file_sha256
+
+    copy = tmp_path / "pkg"
+    shutil.copytree(small_package, copy, copy_function=shutil.copyfile)
+    # A file replaced by a link to an identical file outside: every hash still matches.
+    outside = tmp_path / "elsewhere" / "knee_left.png"
+    outside.parent.mkdir()
+    shutil.copyfile(copy / "knee_left.png", outside)
+    (copy / "knee_left.png").unlink()
+    (copy / "knee_left.png").symlink_to(outside)
+    expected = (f"knee_left.png is a symbolic link to {outside} (resolves to {outside}, outside the package); "
+                "a package holds its own files, not links")
+    with pytest.raises(PackageIntegrityError, match=re.escape(expected)):
+        torquelimits.load(copy)
+    assert cli.main(["verify", str(copy)]) == 1
+    assert f"FAIL hashes: {copy}: {expected}" in capsys.readouterr().out
+    # A link inside the package to another of its files is refused too.
+    (copy / "knee_left.png").unlink()
+    shutil.copyfile(outside, copy / "knee_left.png")
+    (copy / "grids.parquet").rename(copy / "grids_data.parquet")
+    (copy / "grids.parquet").symlink_to("grids_data.parquet")
+    with pytest.raises(PackageIntegrityError, match=r"grids.parquet is a symbolic link to grids_data.parquet"):
+        torquelimits.load(copy)
+    (copy / "grids.parquet").unlink()
+    (copy / "grids_data.parquet").rename(copy / "grids.parquet")
+    torquelimits.load(copy)
+    # A manifest entry that leads out of the folder is named as such, not as missing.
+    evil = tmp_path / "evil.txt"
+    evil.write_text("not part of the package")
+    manifest = json.loads((copy / "manifest.json").read_text())
+    manifest["files"].update({"../evil.txt": file_sha256(evil), str(evil): file_sha256(evil)})
+    (copy / "manifest.json").write_text(json.dumps(manifest))
+    with pytest.raises(PackageIntegrityError) as error:
+        torquelimits.load(copy)
+    assert f"../evil.txt resolves outside the package (to {evil})" in str(error.value)
+    assert f"{evil} resolves outside the package (to {evil})" in str(error.value)
+    assert "missing" not in str(error.value)
+    # The manifest itself as a link is refused; the package folder may be reached through one.
+    (copy / "manifest.json").rename(tmp_path / "manifest.json")
+    (copy / "manifest.json").symlink_to(tmp_path / "manifest.json")
+    with pytest.raises(PackageIntegrityError, match="manifest.json is a symbolic link to"):
+        torquelimits.load(copy)
+    (tmp_path / "latest").symlink_to(small_package)
+    assert torquelimits.load(tmp_path / "latest").joints == torquelimits.load(small_package).joints
 
 
 def test_verify_compares_onnx_with_grids_even_when_hashes_were_rewritten(small_package, tmp_path, capsys):
@@ -195,6 +245,29 @@ def test_check_errors_name_file_column_and_row(small_package, tmp_path, capsys):
     path.write_text("joint,angle,torque\nknee_left,0.1,1.0\n")
     assert cli.main(["check", str(small_package), str(path), "--no-plots"]) == 2
     assert "missing column(s) ['velocity']" in capsys.readouterr().err
+
+
+def test_check_names_every_bad_cell_up_to_a_limit_in_plain_numbers(small_package, tmp_path, capsys):
+    path = tmp_path / "bad.csv"
+    path.write_text("joint,angle,velocity,torque\nknee_left,0.1,0.0,1.0\nknee_left,NaN,0.0,1.0\n"
+                    "elbow,0.2,inf,1.0\nknee_left,,0.0,x\n")
+    assert cli.main(["check", str(small_package), str(path), "--no-plots"]) == 2
+    assert capsys.readouterr().err.splitlines() == [
+        f"torquelimits check: {path}: 5 bad cell(s) (package joints: knee_left, knee_right, hip_left; "
+        "use --joint-map FILE=PACKAGE):",
+        "  column 'angle' row 2: NaN is not a finite number",
+        "  column 'joint' row 3: unknown joint 'elbow'",
+        "  column 'velocity' row 3: inf is not a finite number",
+        "  column 'angle' row 4: an empty cell is not a finite number",
+        "  column 'torque' row 4: 'x' is not a finite number"]
+    table = pa.table({"joint": ["knee_left"] * 30, "angle": [float("nan")] * 24 + [None] + [0.1] * 5,
+                      "velocity": [0.0] * 29 + [float("-inf")], "torque": [1.0] * 30})  # None: a null
+    pq.write_table(table, tmp_path / "bad.parquet")
+    assert cli.main(["check", str(small_package), str(tmp_path / "bad.parquet"), "--no-plots"]) == 2
+    lines = capsys.readouterr().err.splitlines()
+    assert lines[0].endswith("bad.parquet: 26 bad cell(s):") and len(lines) == 1 + 20 + 1
+    assert lines[1] == "  column 'angle' row 1: NaN is not a finite number" and lines[-1] == "  and 6 more"
+    assert not any("np.float64" in line or "empty" in line for line in lines)
 
 
 def test_info_and_plot(small_package, tmp_path):

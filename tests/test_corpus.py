@@ -12,8 +12,9 @@ from torquelimits.core.tables import INGEST_REJECTED, MANIFEST, conform
 from torquelimits.core.motion import Motion, MotionError
 from torquelimits.ingest.bvh import write_bvh
 from torquelimits.ingest.corpus import CorpusChangedError, build_manifest, ingest_clips, read_clip
-from torquelimits.ingest.listing import (clip_shard, file_sha256, hash_record_path, list_corpus, listing_paths,
-                                         read_shard_stamp, recorded_sha256, write_hash_record, write_stamps)
+from torquelimits.core.digests import (IntermediateDigestError, file_sha256, hash_record_path, recorded_sha256,
+                                       write_hash_record)
+from torquelimits.ingest.listing import clip_shard, list_corpus, listing_paths, read_shard_stamp, write_stamps
 from torquelimits.ingest.motion_store import MotionStore, MotionStoreError, MotionStoreWriter
 
 from families import canonical_test_motion
@@ -271,13 +272,20 @@ def test_a_recorded_hash_is_used_only_while_the_file_is_unchanged(tmp_path):
     record.write_text(f"7\t{'0' * 64}\n")
     os.utime(record, ns=(mtime, mtime))
     assert recorded_sha256(path) == "0" * 64
-    # ... and a changed file (other size, or the same size written later) is hashed anew.
+    # ... and a changed file (other size, or the same size written later) is hashed anew and
+    # refused, naming the file: its bytes are no longer the ones its writer recorded.
     path.write_bytes(b"changed samples")
-    assert recorded_sha256(path) == file_sha256(path)
+    with pytest.raises(IntermediateDigestError, match=r"shard0\.parquet: .*15 bytes; recorded 7 bytes"):
+        recorded_sha256(path)
     path.write_bytes(b"SAMPLES")
     os.utime(path, ns=(mtime + 1, mtime + 1))
-    assert recorded_sha256(path) == file_sha256(path) != "0" * 64
-    record.unlink()
+    with pytest.raises(IntermediateDigestError, match="changed or corrupted after it was written"):
+        recorded_sha256(path)
+    # Rewritten with the recorded bytes (a touch, a copy back): accepted.
+    write_hash_record(path)
+    os.utime(path, ns=(mtime + 2, mtime + 2))
+    assert recorded_sha256(path) == file_sha256(path)
+    record.unlink()  # no record (a file from outside the workflow): hashed
     assert recorded_sha256(path) == file_sha256(path)
 
 

@@ -4,15 +4,23 @@
   the networks train; after ``--unlock`` and a rerun every output is byte-identical to an
   uninterrupted run (which also shows that two runs give the same bytes, manifest included);
 - editing or adding one clip reruns only its shard and the aggregation after it; touching
-  clips or adding a folder reruns nothing; a copy of a clip is listed once and counted once.
+  clips or adding a folder reruns nothing; an edit that keeps size and mtime is missed unless
+  ``rehash=True``; a copy of a clip is listed once and counted once;
+- a second checkout whose run names the same results folder stops at start-up, naming the run
+  that holds it (host, pid, start time); once that run is killed its lock is taken over;
+- one flipped bit in a motion store, or inside a compressed column of a samples file, stops the
+  job that reads it, naming the file and the ``--forcerun`` that rebuilds it; a flipped bit
+  whose mtime was kept reruns nothing, and ``torquelimits verify --deep`` names the file.
 """
 
 from __future__ import annotations
 
+import json
 import os
 import re
 import shutil
 import signal
+import socket
 import subprocess
 import sys
 import time
@@ -22,8 +30,12 @@ import pandas as pd
 import pytest
 import yaml
 
+from torquelimits.core.runlock import LOCK_NAME
 from torquelimits.demo.corpus import write_demo_corpus
 from torquelimits.ingest.listing import clip_shard
+from torquelimits.package import cli
+
+from package_builder import flip_byte
 
 REPO = Path(__file__).resolve().parents[1]
 SNAKEMAKE = [sys.executable, "-m", "snakemake"]
@@ -63,15 +75,18 @@ def kill_when(workdir: Path, ready, timeout: float = 600) -> None:
 
 def finish(workdir: Path) -> None:
     """What the README says to do after a kill: unlock, run again."""
+    assert (workdir / "results" / LOCK_NAME).exists()  # the killed run's, its process gone
     unlocked = run(workdir, "--unlock")
     assert unlocked.returncode == 0, unlocked.stderr[-3000:]
+    said = unlocked.stdout + unlocked.stderr
+    assert "took over the lock" in said and "no longer running" in said, said[-3000:]
     again = run(workdir)
     assert again.returncode == 0, again.stderr[-4000:]
 
 
-def jobs(workdir: Path) -> list[str]:
+def jobs(workdir: Path, *extra: str) -> list[str]:
     """The jobs a dry run would run, as ``rule`` or ``rule:shard``."""
-    result = run(workdir, "-n")
+    result = run(workdir, "-n", *extra)
     assert result.returncode == 0, result.stderr[-3000:]
     found = []
     for block in re.split(r"\n(?=(?:local)?(?:rule|checkpoint) )", result.stdout):
@@ -138,6 +153,45 @@ def test_kill_during_training_then_rerun_gives_the_same_bytes(setup):
     assert {oct(p.stat().st_mode & 0o777) for p in package.iterdir()} == {"0o444"}
 
 
+def test_a_corrupted_intermediate_stops_the_job_that_reads_it(setup, capsys):
+    base, _, reference, _ = setup
+    k = clip_shard("demo1_walk", 2)
+    # One bit of a motion store (its mtime changes, so its reader reruns): the dynamics job stops.
+    work = base / "corrupted_store"
+    shutil.copytree(reference, work, symlinks=True)
+    store = f"results/tiny/motions/shard{k}.arrow"
+    flip_byte(work / store)
+    failed = run(work)
+    assert failed.returncode != 0
+    assert (f"error: {store}: its bytes do not match the SHA-256 that rule ingest recorded in {store}.sha256"
+            in failed.stderr), failed.stderr[-3000:]
+    assert "Error in rule dynamics" in failed.stderr and f"`snakemake --forcerun {store}`" in failed.stderr
+    rebuild = jobs(work, "--forcerun", store)  # what the message says to do: that shard's ingest and after
+    assert f"ingest:{k}" in rebuild and f"ingest:{1 - k}" not in rebuild and f"dynamics:{k}" in rebuild
+    # One bit inside a compressed column of a samples file: every row still reads, the check stops it.
+    work = base / "corrupted_samples"
+    shutil.copytree(reference, work, symlinks=True)
+    samples = f"results/tiny/samples/shard{k}.parquet"
+    flip_byte(work / samples, in_column=True)
+    failed = run(work)
+    assert failed.returncode != 0
+    assert f"error: {samples}: its bytes do not match the SHA-256 that rule dynamics recorded" in failed.stderr
+    assert "Error in rule publish_check" in failed.stderr and "rule limits_joints:" not in failed.stderr
+    rebuilt = run(work, "--forcerun", samples)
+    assert rebuilt.returncode == 0, rebuilt.stderr[-3000:]
+    assert (work / samples).read_bytes() == (reference / samples).read_bytes()
+    receipt = work / "results" / "models" / "torquelimits-demo" / "0.1.0.receipt.json"
+    assert json.loads(receipt.read_text())["status"] == "unchanged"  # the same package as before
+    # An edit that keeps size and mtime reruns nothing; the deep check of the package finds it.
+    flip_byte(work / samples, in_column=True, keep_mtime=True)
+    assert jobs(work) == []
+    capsys.readouterr()
+    assert cli.main(["verify", "--deep", str(work / "results")]) == 1
+    out = capsys.readouterr().out
+    assert f"FAIL deep: {work / samples}: its bytes differ from the ones the package was built from" in out
+    assert out.count("FAIL") == 1 and "ok   hashes" in out
+
+
 def test_edits_rerun_only_the_shards_that_hold_them(setup):
     base, corpus, reference, _ = setup
     assert jobs(reference) == []
@@ -146,6 +200,20 @@ def test_edits_rerun_only_the_shards_that_hold_them(setup):
         os.utime(clip)
     (corpus / "notes").mkdir()
     assert jobs(reference) == []
+    aggregation = ["clip_summary", "limits", "limits_joints", "manifest", "publish_check", "report_figures"]  # one model joint
+    # An edit that keeps the size and the mtime: missed (a hash is reused while both are
+    # unchanged), found when every clip is hashed (rehash); undone, nothing to do again.
+    squat = corpus / "demo1_squat.bvh"
+    original, info = squat.read_bytes(), squat.stat()
+    digit = max(i for i, byte in enumerate(original) if chr(byte) in "012345678")
+    squat.write_bytes(original[:digit] + bytes([original[digit] + 1]) + original[digit + 1:])
+    os.utime(squat, ns=(info.st_atime_ns, info.st_mtime_ns))
+    assert jobs(reference) == []
+    shard = clip_shard("demo1_squat", 2)
+    assert jobs(reference, "--config", "rehash=True") == sorted([f"ingest:{shard}", f"dynamics:{shard}", *aggregation])
+    squat.write_bytes(original)
+    os.utime(squat, ns=(info.st_atime_ns, info.st_mtime_ns))
+    assert jobs(reference, "--config", "rehash=True") == []
     # A new clip two folders down, and an edited clip: their shards, then the aggregation.
     walk = (corpus / "demo1_walk.bvh").read_text()
     (corpus / "more" / "takes").mkdir(parents=True)
@@ -154,7 +222,6 @@ def test_edits_rerun_only_the_shards_that_hold_them(setup):
     values[3] = f"{float(values[3]) + 0.5:.6f}"
     (corpus / "more" / "takes" / "demo1_walk2.bvh").write_text("\n".join(lines[:-1] + [" ".join(values)]) + "\n")
     new_shard = clip_shard("more/takes/demo1_walk2", 2)
-    aggregation = ["clip_summary", "limits", "limits_joints", "manifest", "publish_check", "report_figures"]  # one model joint
     assert jobs(reference) == sorted([f"ingest:{new_shard}", f"dynamics:{new_shard}", *aggregation])
     squat = corpus / "demo1_squat.bvh"
     squat.write_text(squat.read_text().replace("\n0", "\n1", 1))
@@ -171,3 +238,35 @@ def test_edits_rerun_only_the_shards_that_hold_them(setup):
     assert sorted(manifest["clip_id"]) == ["demo1_jump", "demo1_squat", "demo1_walk", "more/takes/demo1_walk2"]
     rejected = pd.read_parquet(reference / "results" / "tiny" / "rejected_clips.parquet")
     assert rejected[["clip_id", "duplicate_of"]].values.tolist() == [["more/copy_of_jump", "demo1_jump"]]
+
+
+def test_a_second_checkout_on_the_same_results_stops_at_start_up(setup):
+    base, _, _, workdir = setup
+    results = base / "shared_results"
+    first, second = workdir("checkout_a"), workdir("checkout_b")
+    for folder in (first, second):
+        config = yaml.safe_load((folder / "config.yaml").read_text())
+        (folder / "config.yaml").write_text(yaml.safe_dump(dict(config, results=str(results))))
+    process = subprocess.Popen(command(first, "--quiet"), start_new_session=True,
+                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        start = time.monotonic()
+        while not (results / LOCK_NAME).exists():
+            assert process.poll() is None and time.monotonic() - start < 120, "the first run never took the lock"
+            time.sleep(0.05)
+        holder = json.loads((results / LOCK_NAME).read_text())
+        refused = run(second)
+    finally:
+        os.killpg(process.pid, signal.SIGKILL)
+        process.wait()
+    said = refused.stdout + refused.stderr
+    assert refused.returncode != 0
+    assert (f"in use by another run (host {socket.gethostname()}, pid {process.pid}, started {holder['started']}"
+            in said), said[-3000:]
+    assert "FileNotFoundError" not in said and "rule " not in said
+    # The first run was killed: its lock is stale, and the second checkout's run takes it over.
+    taken = run(second, "-n")
+    said = taken.stdout + taken.stderr
+    assert taken.returncode == 0, said[-3000:]
+    assert f"took over the lock {results / LOCK_NAME}" in said and f"pid {process.pid}" in said
+    assert not (results / LOCK_NAME).exists()  # released when that run ended

@@ -10,12 +10,14 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from torquelimits.core.digests import FOLDER_DIGESTS, file_sha256
 from torquelimits.limits import networks as ln
+from torquelimits.package import cli
 from torquelimits.package import publish as mp
 from torquelimits.package.integrity import PackageIntegrityError, verify_files
 
-from package_builder import JOINTS, run_limits_script as _run_script, small_limits as _limits, \
-    synthetic_samples as _samples, write_inputs
+from package_builder import JOINTS, flip_byte, run_limits_job, run_limits_script as _run_script, run_package_step, \
+    small_limits as _limits, synthetic_samples as _samples, write_inputs
 
 
 @pytest.fixture(scope="module")
@@ -125,6 +127,57 @@ def test_verify_detects_tampering(published, tmp_path):
     (copy / "notes.txt").write_text("extra")
     with pytest.raises(PackageIntegrityError, match="notes.txt"):
         verify_files(copy)
+
+
+def _results_copy(tmp: Path, copy: Path) -> Path:
+    """The fixture's results folder copied (published files are read-only: copied writable)."""
+    shutil.copytree(tmp, copy, copy_function=shutil.copyfile)
+    return copy
+
+
+def test_limits_jobs_refuse_samples_changed_after_their_digest_was_recorded(published, tmp_path):
+    tmp, _, _, _ = published
+    copy = tmp_path / "results"
+    copy.mkdir()
+    for name in ("samples.parquet", "samples.parquet.sha256", "manifest.parquet"):
+        shutil.copy2(tmp / name, copy / name)
+    flip_byte(copy / "samples.parquet", in_column=True)  # one bit inside a compressed column
+    with pytest.raises(SystemExit, match=rf"error: {copy}/samples.parquet: its bytes do not match the SHA-256 that "
+                                         rf"rule dynamics recorded .*--forcerun {copy}/samples.parquet`"):
+        run_limits_job(copy, _limits(copy / "models"), "flipped")
+    assert not (copy / "jobs_flipped").exists()  # stopped before any joint was trained
+
+
+def test_the_package_step_refuses_a_part_changed_after_its_job_wrote_it(published, tmp_path):
+    tmp, _, _, _ = published
+    copy = _results_copy(tmp, tmp_path / "results")
+    job = copy / "jobs_first" / "0"
+    flip_byte(job / "knee" / "grids.parquet", keep_mtime=True)
+    with pytest.raises(SystemExit, match=rf"error: {job}: files differ from the digests that rule limits_joints "
+                                         rf"recorded in {job}/{FOLDER_DIGESTS} \({job}/knee/grids.parquet: SHA-256 "
+                                         rf".*--forcerun {job}`"):
+        run_package_step(copy, _limits(copy / "elsewhere"), "flipped", job)
+    assert not (copy / "elsewhere").exists()
+
+
+def test_the_manifest_records_the_intermediates_and_verify_deep_rechecks_them(published, tmp_path, capsys):
+    tmp, _, _, package = published
+    recorded = verify_files(package)["intermediates"]
+    parts = json.loads((tmp / "jobs_first" / "0" / FOLDER_DIGESTS).read_text())["files"]
+    assert recorded == {"samples.parquet": file_sha256(tmp / "samples.parquet"),
+                        **{f"jobs_first/0/{name}": sha for name, sha in parts.items()}}
+    assert "intermediates" in mp.IDENTITY_EXCLUDED  # provenance: a moved or rebuilt run is the same package
+    copy = _results_copy(tmp, tmp_path / "results")
+    assert cli.main(["verify", str(copy / package.relative_to(tmp)), "--deep", str(copy)]) == 0
+    assert f"ok   deep: {len(recorded)} intermediates in {copy} match" in capsys.readouterr().out
+    flip_byte(copy / "jobs_first" / "0" / "hip" / "grids.parquet", keep_mtime=True)
+    (copy / "samples.parquet").unlink()
+    assert cli.main(["verify", "--deep", str(copy)]) == 1  # every package below copy/models/
+    out = capsys.readouterr().out
+    assert f"package {copy / package.relative_to(tmp)}" in out and "ok   hashes" in out
+    assert f"FAIL deep: {copy}/jobs_first/0/hip/grids.parquet: its bytes differ from the ones the package was built" in out
+    assert f"FAIL deep: {copy}/samples.parquet: missing" in out
+    assert cli.main(["verify", "--deep", str(tmp_path / "nothing")]) == 2
 
 
 def test_config_errors_are_clear():

@@ -76,6 +76,22 @@ def test_unwritable_models_folder_is_a_clear_error_before_training(tmp_path, mon
         publish(locked)
 
 
+def test_samples_rewritten_after_their_recorded_digest_are_refused_before_training(tmp_path, monkeypatch):
+    from torquelimits.core.digests import IntermediateDigestError, write_hash_record
+
+    monkeypatch.setattr(mp, "fit_limit_models", lambda *a, **k: pytest.fail("trained"))
+    path = tmp_path / "shard0.parquet"
+    samples().to_parquet(path, index=False)
+    sha = write_hash_record(path, writer="dynamics")
+    target = mp.package_target(limits(tmp_path), {"results": "r"}, MANIFESTS, [path])
+    assert target.inputs["samples_files"] == [sha]  # the record, while the file is the one it describes
+    samples(2999).to_parquet(path, index=False)  # rewritten (a later mtime), other bytes, no new record
+    with pytest.raises(IntermediateDigestError, match=rf"{path}: its bytes do not match .*rule dynamics"):
+        mp.package_target(limits(tmp_path), {"results": "r"}, MANIFESTS, [path])
+    with pytest.raises(IntermediateDigestError, match="rule dynamics"):
+        mp.build_and_publish(samples(), MANIFESTS, limits(tmp_path), {"results": "r"}, input_files=[path])
+
+
 def test_stale_staging_folders_of_killed_runs_are_removed(published):
     models, _ = published
     stale = models / "p" / ".1.0.0.staging-999999999-abc"  # no such process

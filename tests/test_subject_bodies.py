@@ -18,7 +18,7 @@ CMU = dict(name="cmu", format="bvh", length_unit=0.056444, up_axis="y", frame_ra
 def manifest_of(paths, subjects, corpus):
     """(manifest, motion stores) of clips ingested as the workflow does (one store, shard 0)."""
     from torquelimits.ingest.corpus import read_clip
-    from torquelimits.ingest.listing import file_sha256
+    from torquelimits.core.digests import file_sha256
     from torquelimits.ingest.motion_store import MotionStore, MotionStoreWriter
 
     store = paths[0].parent / "motions.arrow"

@@ -210,11 +210,14 @@ def test_invalid_config_names_the_bad_key(tmp_path):
     result = run_workflow(tmp_path, "-n")
     assert result.returncode != 0
     output = result.stdout + result.stderr
-    assert "['qp']['solver']" in output and "cvxpy" in output
+    assert "config qp.solver = 'cvxpy': must be one of daqp, osqp, qpoases, proxqp" in output
 
 
 @pytest.mark.slow
-def test_lint_is_clean():
-    result = subprocess.run([*SNAKEMAKE, "--lint", "--snakefile", str(REPO / "Snakefile"), "--directory", str(REPO)],
+def test_lint_is_clean(tmp_path):
+    # In a folder of its own: every start takes the results folder's lock, and the checkout's
+    # results may be in use by a run.
+    result = subprocess.run([*SNAKEMAKE, "--lint", "--snakefile", str(REPO / "Snakefile"), "--directory", str(tmp_path),
+                             "--configfile", str(REPO / "config.yaml")],
                             capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]

@@ -10,8 +10,11 @@ rule body_model:
         manifest=ancient(f"{RESULTS}/{{corpus}}/manifest.parquet"),
         rejected=ancient(f"{RESULTS}/{{corpus}}/rejected_clips.parquet"),
         stores=lambda w: [ancient(p) for p in motion_stores(w.corpus)],
+        # Their recorded digests: the job checks the stores against them before reading.
+        stores_sha256=lambda w: [ancient(f"{p}.sha256") for p in motion_stores(w.corpus)],
     output:
         table=f"{RESULTS}/{{corpus}}/body/part{{part}}/segments.parquet",
+        table_sha256=f"{RESULTS}/{{corpus}}/body/part{{part}}/segments.parquet.sha256",
         plots=directory(f"{RESULTS}/{{corpus}}/body/part{{part}}/plots"),
         rejected=f"{RESULTS}/{{corpus}}/body/part{{part}}/rejected_clips.parquet",
     params:
@@ -35,6 +38,8 @@ rule body_merge:
     # and the record of the clips the bodies were built on (change detection, listing.py).
     input:
         tables=lambda w: expand(f"{RESULTS}/{w.corpus}/body/part{{p}}/segments.parquet", p=body_parts(w.corpus)),
+        tables_sha256=lambda w: expand(f"{RESULTS}/{w.corpus}/body/part{{p}}/segments.parquet.sha256",
+                                       p=body_parts(w.corpus)),
         plots=lambda w: expand(f"{RESULTS}/{w.corpus}/body/part{{p}}/plots", p=body_parts(w.corpus)),
         rejected_parts=lambda w: expand(f"{RESULTS}/{w.corpus}/body/part{{p}}/rejected_clips.parquet",
                                         p=body_parts(w.corpus)),
@@ -42,6 +47,8 @@ rule body_merge:
         rejected=ancient(f"{RESULTS}/{{corpus}}/rejected_clips.parquet"),
     output:
         table=f"{RESULTS}/{{corpus}}/body/segments.parquet",
+        # Its size, SHA-256 and writer, checked by the dynamics and limits jobs that read it.
+        table_sha256=f"{RESULTS}/{{corpus}}/body/segments.parquet.sha256",
         plots=report(
             directory(f"{RESULTS}/{{corpus}}/body/plots"),
             patterns=["{subject}.png"],

@@ -1,12 +1,22 @@
-# Names shared by the rules, the start-up checks of the config, and the corpus listings.
+# Names shared by the rules, the start-up checks of the config, the results folder's lock and
+# the corpus listings.
+import atexit
 import os
 from pathlib import Path
 
+from snakemake.logging import logger
+
 from torquelimits.core.config import corpus_config
+from torquelimits.core.runlock import acquire_run_lock
 from torquelimits.ingest.corpus import corpus_config_problems
-from torquelimits.ingest.listing import listing_paths, write_stamps
+from torquelimits.ingest.listing import list_corpus, listing_paths, write_stamps
+from torquelimits.ingest.overlap import shared_clip_problems
 
 RESULTS = config["results"]
+# `rehash` steers only the start-up listing below: it is taken out of the config the rules see,
+# so that switching it never reruns a job through Snakemake's params trigger (the limits rules
+# get the whole config as a param).
+REHASH = config.pop("rehash")
 # The checkout that runs the workflow (its git commit goes into the package manifest).
 WORKFLOW_DIR = str(Path(workflow.basedir).resolve())
 
@@ -24,14 +34,25 @@ if CONFIG_PROBLEMS:
     raise ValueError("invalid config:\n  " + "\n  ".join(CONFIG_PROBLEMS))
 
 CORPORA = {c["name"]: corpus_config(c) for c in config["corpora"]}
-# List every corpus that exists now (the generated demo corpus is listed once it exists):
-# stat every clip, hash the changed ones, rewrite a shard's listing only when it changed, so
-# that exactly the shards with changed clips rerun. Only the main Snakemake process does this:
-# jobs run by an executor (cluster, subprocess) parse this file too, side by side.
+# Only the main Snakemake process locks and lists: jobs run by an executor (cluster,
+# subprocess) parse this file too, side by side.
 if workflow.is_main_process:
-    for _corpus in CORPORA.values():
-        if Path(_corpus["path"]).is_dir():
-            write_stamps(_corpus, RESULTS)
+    # The results folder is this run's until the process ends (atexit: also after "Nothing to be
+    # done" or an error; a lock left by a killed run is stale and taken over with a warning), so
+    # that a run from another checkout on the same folder stops here, naming this one.
+    # Snakemake's own lock covers only the working directory (torquelimits.core.runlock).
+    atexit.register(acquire_run_lock(RESULTS, checkout=WORKFLOW_DIR, warn=logger.warning).release)
+    # List every corpus that exists now (the generated demo corpus is listed once it exists):
+    # stat every clip, hash the changed ones (every one with `rehash`), refuse clips that two
+    # corpora share, rewrite a shard's listing only when it changed, so that exactly the shards
+    # with changed clips rerun.
+    _listed = {name: (c, list_corpus(c, cache=listing_paths(RESULTS, c)["files"], rehash=REHASH))
+               for name, c in CORPORA.items() if Path(c["path"]).is_dir()}
+    _shared = shared_clip_problems(_listed)
+    if _shared:
+        raise ValueError("invalid config:\n  " + "\n  ".join(_shared))
+    for _corpus, _clips in _listed.values():
+        write_stamps(_corpus, RESULTS, clips=_clips)
 
 
 wildcard_constraints:

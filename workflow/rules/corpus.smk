@@ -47,6 +47,8 @@ rule ingest:
         listing=f"{RESULTS}/{{corpus}}/listing/shard{{shard}}.tsv",
     output:
         store=f"{RESULTS}/{{corpus}}/motions/shard{{shard}}.arrow",
+        # The store's size, SHA-256 and writer, checked by every job that reads it (core.digests).
+        store_sha256=f"{RESULTS}/{{corpus}}/motions/shard{{shard}}.arrow.sha256",
         manifest=f"{RESULTS}/{{corpus}}/motions/shard{{shard}}_manifest.parquet",
         rejected=f"{RESULTS}/{{corpus}}/motions/shard{{shard}}_rejected.parquet",
         record=f"{RESULTS}/{{corpus}}/motions/shard{{shard}}_listing.tsv",

@@ -4,9 +4,12 @@ rule dynamics:
         store=f"{RESULTS}/{{corpus}}/motions/shard{{shard}}.arrow",
         manifest=f"{RESULTS}/{{corpus}}/motions/shard{{shard}}_manifest.parquet",
         body=f"{RESULTS}/{{corpus}}/body/segments.parquet",
+        # The digests their writers recorded: the job checks both files against them first.
+        store_sha256=f"{RESULTS}/{{corpus}}/motions/shard{{shard}}.arrow.sha256",
+        body_sha256=f"{RESULTS}/{{corpus}}/body/segments.parquet.sha256",
     output:
         samples=f"{RESULTS}/{{corpus}}/samples/shard{{shard}}.parquet",
-        # The samples file's size, mtime and SHA-256 (ingest.listing.write_hash_record).
+        # The samples file's size, SHA-256 and writer (core.digests.write_hash_record).
         samples_sha256=f"{RESULTS}/{{corpus}}/samples/shard{{shard}}.parquet.sha256",
         clips=f"{RESULTS}/{{corpus}}/samples/shard{{shard}}_clips.parquet",
         rejected=f"{RESULTS}/{{corpus}}/samples/shard{{shard}}_rejected.parquet",

@@ -29,8 +29,12 @@ rule limits_joints:
         samples=samples_files(),
         # Body mass and height per subject: the normalised limits.
         bodies=[f"{RESULTS}/{c}/body/segments.parquet" for c in CORPORA],
+        # The digests their writers recorded: the job checks the files against them first.
+        samples_sha256=samples_hash_records(),
+        bodies_sha256=[f"{RESULTS}/{c}/body/segments.parquet.sha256" for c in CORPORA],
         publish_check=f"{RESULTS}/limits/publish_check.json",
     output:
+        # With digests.json, the SHA-256 of every file of its parts (checked by rule limits).
         parts=directory(f"{RESULTS}/limits/jobs/{{job}}"),
     params:
         joints=lambda w: limits_jobs()[int(w.job)],
@@ -63,6 +67,9 @@ rule limits:
         manifests=[f"{RESULTS}/{c}/manifest.parquet" for c in CORPORA],
         # Body mass and height per subject: the normalised limits and the Anderson bound.
         bodies=[f"{RESULTS}/{c}/body/segments.parquet" for c in CORPORA],
+        bodies_sha256=[f"{RESULTS}/{c}/body/segments.parquet.sha256" for c in CORPORA],
+        # The motion stores' digests, recorded in the package's provenance with the others'.
+        stores_sha256=[f"{p}.sha256" for c in CORPORA for p in motion_stores(c)],
     output:
         receipt=model_receipt(),
     params:

@@ -1,12 +1,13 @@
 """Snakemake script: a corpus's body table, plots and rejected clips from its body parts (rule body_merge).
 
-Inputs: ``tables``, ``plots``, ``rejected_parts`` (rule body_model's outputs, one per part),
-``manifest`` and ``rejected`` (the corpus's tables). Params: ``corpus``, ``logs`` (the parts' log
-files, named when no body could be built). Outputs: ``table`` (subjects in sorted order, as one
-job would write it), ``plots``, ``record`` (the clips the bodies were built on, for the change
-detection of torquelimits.ingest.listing) and ``rejected`` (in manifest order). A corpus left
-without a clip stops the run with one sentence. Outputs are written under temporary names and
-renamed.
+Inputs: ``tables`` (checked against their recorded digests), ``plots``, ``rejected_parts``
+(rule body_model's outputs, one per part), ``manifest`` and ``rejected`` (the corpus's tables).
+Params: ``corpus``, ``logs`` (the parts' log files, named when no body could be built).
+Outputs: ``table`` (subjects in sorted order, as one job would write it) and ``table_sha256``
+(its digest, for its readers), ``plots``, ``record`` (the clips the bodies were built on, for
+the change detection of torquelimits.ingest.listing) and ``rejected`` (in manifest order). A
+corpus left without a clip stops the run with one sentence. Outputs are written under temporary
+names and renamed.
 """
 
 import logging
@@ -18,6 +19,7 @@ import pandas as pd
 
 from torquelimits.body.files import read_body_table, write_body_table
 from torquelimits.core.atomic import atomic_directory, atomic_path, write_text
+from torquelimits.core.digests import IntermediateDigestError, verify_recorded, write_hash_record
 from torquelimits.core.tables import REJECTED_CLIPS, write_table
 from torquelimits.ingest.listing import body_clip_walk, body_record_json, body_stamp_text, subjects_sha256
 
@@ -29,6 +31,11 @@ try:
     rejected = pd.read_parquet(snakemake.input.rejected)
     models = {}
     for path in snakemake.input.tables:
+        try:
+            verify_recorded(path, writer="body_model")
+        except IntermediateDigestError as error:  # changed after it was written: one line, the file named
+            logging.error("%s", error)
+            sys.exit(f"error: {error}")
         models.update(read_body_table(path))
     lost = pd.concat([pd.read_parquet(p) for p in snakemake.input.rejected_parts], ignore_index=True)
     position = pd.Series(range(len(manifest)), index=manifest["clip_id"])
@@ -40,6 +47,7 @@ try:
         sys.exit(f"error: {message}")
     with atomic_path(snakemake.output.table) as tmp:
         write_body_table([models[s] for s in sorted(models)], tmp)
+    write_hash_record(snakemake.output.table, writer="body_merge")
     with atomic_directory(snakemake.output.plots) as plots:
         for folder in snakemake.input.plots:
             for png in sorted(Path(folder).glob("*.png")):

@@ -1,12 +1,13 @@
 """Snakemake script: one rigid-body model per subject of one body part of a corpus (torquelimits.body.subjects).
 
-Inputs: ``manifest``, ``rejected`` (the corpus's tables), ``stores`` (motion stores by shard).
+Inputs: ``manifest``, ``rejected`` (the corpus's tables), ``stores`` (motion stores by shard,
+checked against their recorded digests before they are read).
 Params: ``corpus`` (the corpus config entry), ``body`` (density, cache_dir, anny_data_dir,
 optional voxel_size), ``strict``, and ``part`` of ``parts`` (which subjects:
 :func:`~torquelimits.body.subjects.subjects_of_part`). Outputs: ``table`` (Parquet; no rows for a
 part without subjects), ``plots`` (a directory with one PNG per subject) and ``rejected`` (the
-clips of subjects whose body could not be built, with the reason); log: one summary line per
-subject, and every traceback. Rule body_merge joins the parts. Outputs are written under
+clips of subjects whose body could not be built, with the reason), ``table_sha256`` (the
+table's digest, for body_merge); log: one summary line per subject, and every traceback. Rule body_merge joins the parts. Outputs are written under
 temporary names and renamed.
 """
 
@@ -19,6 +20,7 @@ import pandas as pd
 from torquelimits.body.files import plot_segments, write_body_table
 from torquelimits.body.subjects import build_subject_models, subjects_of_part
 from torquelimits.core.atomic import atomic_directory, atomic_path
+from torquelimits.core.digests import IntermediateDigestError, verify_recorded, write_hash_record
 from torquelimits.core.tables import REJECTED_CLIPS, write_table
 from torquelimits.ingest.motion_store import MotionStore
 
@@ -38,6 +40,11 @@ try:
         fail(f"corpus {corpus['name']!r} has no usable clip left: all {len(rejected)} clips were rejected "
              f"(reasons in {snakemake.input.rejected})")
     manifest = subjects_of_part(manifest, snakemake.params.part, snakemake.params.parts)
+    for path in snakemake.input.stores:
+        try:
+            verify_recorded(path, writer="ingest")
+        except IntermediateDigestError as error:  # changed after it was written: one line, the file named
+            fail(str(error))
     stores = {int(re.search(r"shard(\d+)\.arrow$", p).group(1)): MotionStore(p) for p in snakemake.input.stores}
     failures = []
 
@@ -66,6 +73,7 @@ try:
                          report.body_source, report.clip, report.volume_factor)
     with atomic_path(snakemake.output.table) as tmp:
         write_body_table(models, tmp)
+    write_hash_record(snakemake.output.table, writer="body_model")
     write_table(body_rejected, REJECTED_CLIPS, snakemake.output.rejected)
     logging.info("body part %d of %d: %d subjects built, %d rejected", snakemake.params.part,
                  snakemake.params.parts, len(models), len(reasons))

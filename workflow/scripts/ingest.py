@@ -1,14 +1,16 @@
 """Snakemake script: ingest one shard of a corpus into its motion store (torquelimits.ingest.corpus).
 
 Inputs: ``listing`` (the shard's listing file: clips, paths, hashes, duplicates). Outputs:
-``store`` (Arrow IPC motion store), ``manifest`` and ``rejected`` (Parquet), ``record`` (the
-listing this store was built from). Every output is written under a temporary name and renamed.
+``store`` (Arrow IPC motion store) and ``store_sha256`` (its digest, which its readers check),
+``manifest`` and ``rejected`` (Parquet), ``record`` (the listing this store was built from).
+Every output is written under a temporary name and renamed.
 """
 
 import logging
 import shutil
 
 from torquelimits.core.atomic import atomic_path
+from torquelimits.core.digests import write_hash_record
 from torquelimits.core.tables import INGEST_REJECTED, MANIFEST, write_table
 from torquelimits.ingest.corpus import ingest_clips
 from torquelimits.ingest.listing import ClipFile, read_shard_stamp
@@ -21,6 +23,7 @@ clips = [ClipFile(clip_id=r["clip_id"], subject=r["subject"], relpath=r["relpath
          for r in read_shard_stamp(snakemake.input.listing)]
 manifest, rejected = ingest_clips(corpus, clips, snakemake.output.store, strict=snakemake.params.strict,
                                   log=logging.warning)
+write_hash_record(snakemake.output.store, writer="ingest")
 write_table(manifest, MANIFEST, snakemake.output.manifest)
 write_table(rejected, INGEST_REJECTED, snakemake.output.rejected)
 with atomic_path(snakemake.output.record) as tmp:  # last: what the outputs were built from

@@ -3,19 +3,23 @@
 Params: ``joints`` (this job's model joints of ``limits.joints``, done one after another),
 ``limits`` (the ``limits`` config section), ``config``, ``files`` (corpus name -> its samples
 files, shard order) and ``corpora``. Inputs: ``snakemake.input.samples`` (every samples file) and
-optionally ``bodies`` (as for ``build_limits.py``). Output: ``snakemake.output.parts``, a folder
-with one part folder per joint (:mod:`torquelimits.package.parts`). Only each joint's row groups
-and columns are read (:func:`torquelimits.limits.stream.stream_joint_coordinates`), and a joint's
-rows are released before the next joint's are read.
+optionally ``bodies`` (as for ``build_limits.py``); each is checked against the digest its
+writer recorded before anything is read. Output: ``snakemake.output.parts``, a folder with one
+part folder per joint (:mod:`torquelimits.package.parts`) and ``digests.json`` (every file's
+SHA-256, checked by ``build_limits.py``). Only each joint's row groups and columns are read
+(:func:`torquelimits.limits.stream.stream_joint_coordinates`), and a joint's rows are released
+before the next joint's are read.
 No ``from __future__`` import: Snakemake prepends a preamble to this file.
 """
 
 import json
 import logging
+import sys
 
 import torch
 
 from torquelimits.core.atomic import atomic_directory
+from torquelimits.core.digests import IntermediateDigestError, verify_recorded, write_folder_digests
 from torquelimits.limits.joints import parse_joint_config
 from torquelimits.limits.fit import fit_limit_models
 from torquelimits.limits.stream import stream_joint_coordinates
@@ -29,7 +33,16 @@ def main(snakemake) -> None:  # noqa: ANN001 - the object Snakemake injects
     torch.set_num_threads(1)  # one thread per job: the jobs run in parallel, one core each
     limits, _, name, version = package_settings(snakemake.params.limits, snakemake.params.config)
     specs = {s.name: s for s in parse_joint_config(limits["joints"])}
-    sizes = read_subject_sizes(snakemake.params.corpora, list(getattr(snakemake.input, "bodies", []) or []))
+    bodies = list(getattr(snakemake.input, "bodies", []) or [])
+    try:
+        for path in snakemake.input.samples:
+            verify_recorded(path, writer="dynamics")
+        for path in bodies:
+            verify_recorded(path, writer="body_merge")
+    except IntermediateDigestError as error:  # changed after it was written: one line, the file named
+        logging.error("%s", error)
+        sys.exit(f"error: {error}")
+    sizes = read_subject_sizes(snakemake.params.corpora, bodies)
     with atomic_directory(snakemake.output.parts) as parts:
         for joint in snakemake.params.joints:
             coords, axes, counts, runs = stream_joint_coordinates(specs[joint], snakemake.params.files,
@@ -42,6 +55,7 @@ def main(snakemake) -> None:  # noqa: ANN001 - the object Snakemake injects
             for item in fitted:
                 logging.info("%s: %s", item.filename, json.dumps(item.summary, sort_keys=True))
             del coords, fitted
+        write_folder_digests(parts, writer="limits_joints")
 
 
 if "snakemake" in globals():  # run by Snakemake's script directive

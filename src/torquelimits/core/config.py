@@ -10,7 +10,9 @@ same completed config from :func:`complete_config` and single sections from
 from __future__ import annotations
 
 import copy
+import difflib
 import functools
+import json
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -57,18 +59,120 @@ def _with_defaults(validator_class: type) -> type:
 _FILLING_VALIDATOR = _with_defaults(jsonschema.Draft202012Validator)
 
 
+#: Errors reported by one ConfigError; the rest are counted.
+MAX_REPORTED = 10
+_TYPE_WORDS = {"string": "a string", "number": "a number", "integer": "an integer", "boolean": "true or false",
+               "null": "null", "object": "a mapping", "array": "a list"}
+
+
+def _plain(value: Any, width: int = 60) -> str:
+    """A config value as the user wrote it in YAML: null, true, 'text', 1.5, [a, b]."""
+    if value is None:
+        return "null"
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (dict, list)):
+        text = json.dumps(value, default=str)
+    else:
+        text = repr(value)
+    return text if len(text) <= width else text[:width - 3] + "..."
+
+
+def _key_path(where: str, parts: Any) -> str:
+    """``corpora[0].length_unit`` from a section prefix and a jsonschema error path."""
+    path = where
+    for part in parts:
+        path += f"[{part}]" if isinstance(part, int) else f".{part}" if path else str(part)
+    return path
+
+
+def _suggestion(word: Any, choices: Any) -> str:
+    """" (did you mean x?)" for the closest of ``choices`` (difflib), or ""."""
+    if not isinstance(word, str):
+        return ""
+    close = difflib.get_close_matches(word, [str(c) for c in choices], n=1, cutoff=0.6)
+    return f" (did you mean {close[0]}?)" if close else ""
+
+
+def _allowed(schema: Mapping[str, Any]) -> str:
+    """What a subschema allows, in words (for oneOf alternatives)."""
+    if "enum" in schema:
+        return "one of " + ", ".join(_plain(v) if not isinstance(v, str) else v for v in schema["enum"])
+    kinds = schema.get("type", [])
+    kinds = [kinds] if isinstance(kinds, str) else list(kinds)
+    if kinds == ["object"] and "properties" in schema:
+        return f"a mapping with keys {', '.join(schema['properties'])}"
+    return " or ".join(_TYPE_WORDS.get(k, k) for k in kinds) or "a valid value"
+
+
+def _error_lines(error: jsonschema.ValidationError, where: str) -> list[str]:
+    """One line per problem of a validation error: key path, value, what is allowed."""
+    key = _key_path(where, error.absolute_path)
+    value, schema, kind = error.instance, error.schema, error.validator
+    if kind == "additionalProperties" and isinstance(value, dict):
+        known = list(schema.get("properties", {}))
+        unknown = [name for name in value if name not in known]
+        return [f"config: unknown key {_key_path(key, [name])} = {_plain(value[name])}{_suggestion(name, known)}; "
+                f"allowed in {key or 'the top level'}: {', '.join(known)}" for name in unknown]
+    if kind == "required":
+        missing = [name for name in error.validator_value if name not in value]
+        return [f"config: required key {_key_path(key, [name])} is missing" for name in missing]
+    limit = error.validator_value
+    if kind in ("oneOf", "anyOf"):
+        # The value has the type of one alternative: what is wrong inside it.
+        inside = [e for e in error.context if len(e.absolute_path) > len(error.absolute_path)
+                  or e.validator not in ("type", "enum")]
+        if inside:
+            return [line for e in inside for line in _error_lines(e, where)]
+    rules = {"enum": lambda: "must be " + _allowed(schema) + _suggestion(value, limit),
+             "type": lambda: "must be " + _allowed({"type": limit}),
+             "oneOf": lambda: "must be " + " or ".join(_allowed(s) for s in limit)
+             + _suggestion(value, [v for s in limit for v in s.get("enum", [])]),
+             "minimum": lambda: f"must be >= {_plain(limit)}",
+             "exclusiveMinimum": lambda: f"must be > {_plain(limit)}",
+             "maximum": lambda: f"must be <= {_plain(limit)}",
+             "exclusiveMaximum": lambda: f"must be < {_plain(limit)}",
+             "pattern": lambda: f"must match the regular expression {limit}",
+             "minItems": lambda: f"must have at least {limit} item(s)",
+             "maxItems": lambda: f"must have at most {limit} item(s)"}
+    rules["anyOf"] = rules["oneOf"]
+    allowed = rules[kind]() if kind in rules else error.message.splitlines()[0][:200]
+    if kind == "type" and "boolean" in limit and str(value).lower() in ("true", "false"):
+        # Snakemake's --config reads only True and False as booleans, true is text.
+        allowed += f" (on the command line: --config {key}={str(value).capitalize()})"
+    return [f"config {key or 'file'} = {_plain(value)}: {allowed}"]
+
+
+def config_problems(instance: Any, schema: Mapping[str, Any], where: str = "") -> list[str]:
+    """Every way ``instance`` (changed: defaults filled in) breaks ``schema``, one line each."""
+    errors = sorted(_FILLING_VALIDATOR(schema).iter_errors(instance),
+                    key=lambda e: [str(p) for p in e.absolute_path])
+    return [line for error in errors for line in _error_lines(error, where)]
+
+
+def _raise_problems(problems: list[str]) -> None:
+    if problems:
+        more = len(problems) - MAX_REPORTED
+        raise ConfigError("\n".join(problems[:MAX_REPORTED] + ([f"and {more} more"] if more > 0 else [])))
+
+
 def _validated(instance: Any, schema: Mapping[str, Any], where: str) -> Any:
     instance = copy.deepcopy(instance)
-    error = jsonschema.exceptions.best_match(_FILLING_VALIDATOR(schema).iter_errors(instance))
-    if error is None:
-        return instance
-    key = ".".join(str(part) for part in (where, *error.absolute_path) if part != "")
-    if error.validator == "additionalProperties" and isinstance(error.instance, dict):
-        known = error.schema.get("properties", {})
-        unknown = sorted(str(name) for name in error.instance if name not in known)
-        names = ", ".join(f"{key}.{name}" if key else name for name in unknown)
-        raise ConfigError(f"config: unknown key {names} (known: {', '.join(sorted(known))})")
-    raise ConfigError(f"config {key or 'file'}: {error.message}")
+    _raise_problems(config_problems(instance, schema, where))
+    return instance
+
+
+def validate_config(config: dict[str, Any]) -> None:
+    """Validate the workflow's config against the schema and fill the defaults in, in place
+    (what the Snakefile does at start-up, like Snakemake's ``validate`` on the same schema file).
+
+    Raises
+    ------
+    ConfigError
+        One line per problem (at most :data:`MAX_REPORTED`): the key path, the value and what
+        is allowed, with the closest known key for an unknown one.
+    """
+    config.update(complete_config(config))
 
 
 def complete_config(config: Mapping[str, Any] | None = None) -> dict[str, Any]:
@@ -112,7 +216,8 @@ def config_section(name: str, values: Any = None) -> Any:
     """
     properties = _schema()["properties"]
     if name not in properties:
-        raise ConfigError(f"config: unknown section {name!r} (known: {sorted(properties)})")
+        raise ConfigError(f"config {name}: unknown section{_suggestion(name, properties)}; "
+                          f"allowed: {', '.join(properties)}")
     schema = properties[name]
     if values is None:
         values = copy.deepcopy(schema["default"])

@@ -15,6 +15,10 @@ properties:
     type: boolean
     default: false
     description: A bad clip fails the run (true) or is listed in the rejected-clips table (false).
+  rehash:
+    type: boolean
+    default: false
+    description: "Hash every clip at start-up (true), or reuse a clip's hash while its size and mtime are unchanged (false: an edit that keeps both is missed). Not part of a package's content."
   demo:
     type: object
     additionalProperties: false
@@ -37,7 +41,7 @@ properties:
       required: [name, path]
       properties:
         name: {type: string, pattern: "^[A-Za-z0-9_-]+$", description: The corpus's name in output paths.}
-        path: {type: string, description: Folder of clips, searched recursively.}
+        path: {type: string, description: "Folder of clips, searched recursively."}
         format: {enum: [bvh, amass, asf], default: bvh, description: "bvh, amass (.npz) or asf (.amc clips with their .asf skeleton)."}
         length_unit: {type: number, exclusiveMinimum: 0, default: 1.0, description: m per file length unit (BVH).}
         up_axis: {enum: [y, z, auto], default: y, description: "File axis that points up (BVH, ASF); auto: the axis the body stands along."}
@@ -63,7 +67,7 @@ properties:
     additionalProperties: false
     default: {}
     properties:
-      density: {type: number, exclusiveMinimum: 0, default: 985.0, description: Tissue density (kg/m^3), the paper's value.}
+      density: {type: number, exclusiveMinimum: 0, default: 985.0, description: "Tissue density (kg/m^3), the paper's value."}
       cache_dir: {type: string, default: results/cache/anny_bodies, description: Cache of evaluated body meshes.}
       anny_data_dir: {type: [string, "null"], default: null, description: "Anny's model-data cache (null: $ANNY_CACHE_DIR or ~/.cache/anny)."}
       voxel_size: {type: number, exclusiveMinimum: 0, maximum: 0.05, default: 0.004, description: "Voxel edge (m) of the interior partition into segments: 4-5 voxels across a finger, about 1e6 per body."}
@@ -74,9 +78,10 @@ properties:
     properties:
       cutoff_hz: {type: [number, "null"], exclusiveMinimum: 0, default: 6.0, description: "Zero-phase Butterworth low-pass cutoff (Hz), Winter's gait value; null = unfiltered."}
       filter_order: {type: integer, minimum: 1, maximum: 8, default: 2, description: Butterworth order of one pass (the zero-phase filter doubles it).}
-      gravity: {type: number, exclusiveMinimum: 0, default: 9.81, description: m/s^2, acting along -Z.}
+      gravity: {type: number, exclusiveMinimum: 0, default: 9.81, description: "m/s^2, acting along -Z."}
       ballistic_flight: {type: boolean, default: true, description: "Flight phases (no contact, unfiltered centre of mass falling at g) get the ballistic centre of mass instead of the low-passed one (docs/decisions.md, Physics fidelity)."}
       flight_min_s: {type: number, minimum: 0, default: 0.04, description: "s: shortest run of frames without contact treated as a flight."}
+      flight_cutoff_hz: {type: number, exclusiveMinimum: 0, default: 4.0, description: "Hz: cutoff of the centre of mass of a clip with flights, refitted with its flights ballistic (dynamics.flight.ballistic_smoothing); the flights then carry the stance's timing, and a lower cutoff than the rotations' rejects the body model's centre-of-mass noise (docs/decisions.md, Flights and touch-down)."}
       flight_gravity_rtol: {type: number, exclusiveMinimum: 0, default: 0.3, description: "A run without contact is a flight if a free quadratic fit of its unfiltered centre of mass falls at g within this share of g."}
   contacts:
     type: object

@@ -2,9 +2,9 @@
 
 The zero-phase low-pass of :mod:`~torquelimits.dynamics.kinematics` smears the ground-force
 steps at take-off and touch-down into the flight. A clip with flights instead gets its centre
-of mass from :func:`ballistic_smoothing`: a low-pass with the same cutoff, posed as a penalised
-least squares fit to the unfiltered centre of mass, with the flight frames' acceleration fixed at
-``(0, 0, -g)``. The stance then carries the impulse the data show, shaped by the data rather
+of mass from :func:`ballistic_smoothing`: a low-pass (config ``dynamics.flight_cutoff_hz``) posed
+as a penalised least squares fit to the unfiltered centre of mass, with the flight frames'
+acceleration fixed at ``(0, 0, -g)``. The stance then carries the impulse the data show, shaped by the data rather
 than by a correction faded into it (reasons and measurements in ``docs/decisions.md``,
 "Flights and touch-down").
 """
@@ -82,10 +82,10 @@ def ballistic_smoothing(raw_com: np.ndarray, flights: list[tuple[int, int]], fra
         min_x ||x - y||^2 + lam ||D^order x||^2   s.t.   x[t-1] - 2 x[t] + x[t+1] = a dt^2,  t in flights,
 
     with ``y`` the unfiltered centre of mass, ``lam`` from :func:`smoothing_weight` (gain 1/sqrt(2)
-    at the documented filter's cutoff) and ``a = (0, 0, -gravity)``: the three-point stencil of
+    at ``cutoff_hz``) and ``a = (0, 0, -gravity)``: the three-point stencil of
     :func:`~torquelimits.dynamics.kinematics.position_derivatives` then gives ``-g`` on every
     flight frame (the clip's first and last frames take their neighbour's stencil and are left
-    free). Support frames get a low-pass of the data with the documented cutoff, so the stance
+    free). Support frames get a low-pass of the data, so the stance
     carries the impulse of the data and no more; at an event the acceleration changes over
     about a cutoff period (a force step rings: ``tests/test_ballistic_flight.py``). The KKT
     system is solved as one banded matrix (the multiplier of frame t ordered next to x[t]).

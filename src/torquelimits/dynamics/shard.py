@@ -73,6 +73,7 @@ class DynamicsSettings:
     gravity: float
     ballistic_flight: bool
     flight_min_s: float
+    flight_cutoff_hz: float
     flight_gravity_rtol: float
     height_tol: float
     speed_tol: float
@@ -220,7 +221,8 @@ def _ballistic(motion: Motion, body: BodyModel, settings: DynamicsSettings, kin:
     if not flights:
         return kin, points
     offset = com_offset(np.arange(len(active)))
-    com = ballistic_smoothing(motion.root_position + offset, flights, rate, settings.cutoff_hz, settings.gravity)
+    com = ballistic_smoothing(motion.root_position + offset, flights, rate, settings.flight_cutoff_hz,
+                              settings.gravity)
     root = com - offset
     velocity, acceleration = position_derivatives(root, rate)
     shift = root - kin.root_position

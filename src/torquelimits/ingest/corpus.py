@@ -24,6 +24,7 @@ from torquelimits.core.motion import Motion, MotionError, Skeleton, check_motion
 from torquelimits.core.tables import INGEST_REJECTED, MANIFEST
 from torquelimits.ingest.listing import (ClipFile, clip_sources, list_corpus, sources_sha256, sources_stat,
                                         subject_pattern_problem)
+from torquelimits.ingest.overlap import path_overlap_problems
 # The readers (SciPy), the retargeting and the motion store are imported by the functions that
 # use them: the workflow's start-up imports this module for corpus_config_problems alone, and
 # importing them cost 0.7 of its ~3 CPU s (docs/decisions.md, "Scale").
@@ -39,8 +40,10 @@ class CorpusChangedError(RuntimeError):
 def corpus_config_problems(corpora: list[Mapping[str, Any]], generated: Iterable[str | Path] = ()) -> list[str]:
     """What is wrong with the ``corpora`` config beyond its schema; each problem names the key.
 
-    Checks: names are unique, ``format: amass`` has an existing ``body_model``, a ``subjects``
-    CSV exists, the folder exists, ``subject_pattern`` compiles with a ``subject`` group. ``generated`` are folders an earlier rule makes (the demo
+    Checks: names are unique, no two folders are one or one inside the other
+    (:func:`~torquelimits.ingest.overlap.path_overlap_problems`), ``format: amass`` has an
+    existing ``body_model``, a ``subjects`` CSV exists, the folder exists, ``subject_pattern``
+    compiles with a ``subject`` group. ``generated`` are folders an earlier rule makes (the demo
     corpus): they and the files in them may not exist yet.
     """
     made = [Path(p).resolve() for p in generated]
@@ -48,6 +51,7 @@ def corpus_config_problems(corpora: list[Mapping[str, Any]], generated: Iterable
     names = [c["name"] for c in corpora]
     problems = [f"corpora: the name {n!r} is used by {names.count(n)} corpora; names must be unique"
                 for n in sorted({n for n in names if names.count(n) > 1})]
+    problems += path_overlap_problems(corpora)
     for i, c in enumerate(corpora):
         where = f"corpora[{i}] ({c['name']})"
         will_exist = Path(c["path"]).resolve() in made
@@ -242,7 +246,8 @@ def read_checked_clip(path: Path, corpus: Mapping[str, Any], clip_id: str, subje
     sources = clip_sources(path, corpus)
     before = sources_stat(sources)
     if sources_sha256(sources) != sha256:
-        raise CorpusChangedError(f"{path}: changed since the corpus was listed; run the workflow again")
+        raise CorpusChangedError(f"{path}: changed since the corpus was listed; run the workflow again "
+                                 "(with --config rehash=True if the edit kept its size and mtime)")
     motion = read_clip(path, corpus, clip_id=clip_id, subject=subject)
     if sources_stat(sources) != before:
         raise CorpusChangedError(f"{path}: changed while it was read; run the workflow again")

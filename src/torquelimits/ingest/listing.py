@@ -5,7 +5,9 @@ mtime does. It keeps, per corpus, small listing files ("stamps") that Snakemake 
 mtime: ``listing/shard<k>.tsv`` (the shard's clips, paths and SHA-256) and ``listing/body.tsv``
 (the clips the body models are built from). :func:`refresh_stamps` runs when the workflow
 starts: it lists the corpus (stat every file, hash only files whose size or mtime changed,
-reusing the hashes in ``listing/files.tsv``) and rewrites a stamp only when its text changed.
+reusing the hashes in ``listing/files.tsv``, all of them hashed anew with ``rehash``) and
+rewrites a stamp only when its text changed. An edit that keeps a file's size and mtime is
+therefore found only with ``rehash``.
 
 A clip's shard is a hash of its clip id (:func:`clip_shard`), so clips keep their shard when
 others are added. A file whose bytes equal an earlier clip's (a copy, a symbolic link) is a
@@ -26,6 +28,7 @@ from typing import Any
 
 from torquelimits.core.atomic import write_text
 from torquelimits.core.config import corpus_config
+from torquelimits.core.digests import file_sha256
 
 CLIP_SUFFIXES = {"bvh": (".bvh",), "amass": (".npz",), "asf": (".amc",)}
 SHARD_STAMP_HEADER = "clip_id\tsubject\trelpath\tsize\tsha256\tduplicate_of\n"
@@ -61,15 +64,6 @@ class ClipFile:
     duplicate_of: str = ""
 
 
-def file_sha256(path: str | Path) -> str:
-    """Hex SHA-256 of a file's bytes."""
-    digest = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
-
-
 def clip_sources(path: Path, corpus: Mapping[str, Any]) -> list[Path]:
     """The files a clip is read from: the clip file, and for ``asf`` corpora its skeleton file
     (the corpus's ``skeleton``, else ``<subject>.asf`` beside the clip, else the only ``.asf``
@@ -96,42 +90,6 @@ def sources_stat(paths: list[Path]) -> tuple[int, int]:
     """(total size, newest mtime_ns) of a clip's source files: the hash cache's key."""
     stats = [p.stat() for p in paths]
     return sum(s.st_size for s in stats), max(s.st_mtime_ns for s in stats)
-
-
-def hash_record_path(path: str | Path) -> Path:
-    """Where :func:`write_hash_record` keeps a file's hash: ``<file>.sha256`` beside it."""
-    path = Path(path)
-    return path.with_name(path.name + ".sha256")
-
-
-def write_hash_record(path: str | Path) -> str:
-    """Hash a file just written and record the hash beside it (``<file>.sha256``: size and
-    SHA-256, given the file's mtime), so that its readers need not read it again
-    (:func:`recorded_sha256`). The record's text depends only on the content (outputs stay
-    byte-identical between runs). Returns the hex SHA-256."""
-    path = Path(path)
-    sha = file_sha256(path)
-    info = path.stat()
-    record = hash_record_path(path)
-    write_text(record, f"{info.st_size}\t{sha}\n")
-    os.utime(record, ns=(info.st_atime_ns, info.st_mtime_ns))
-    return sha
-
-
-def recorded_sha256(path: str | Path) -> str:
-    """SHA-256 of a file: the recorded one (:func:`write_hash_record`) while the file's size
-    and mtime are still the record's, else the file is read and hashed. A file changed or
-    replaced after its record (its size or mtime differ) is therefore always hashed anew."""
-    path = Path(path)
-    record = hash_record_path(path)
-    try:
-        size, sha = record.read_text(encoding="utf-8").split()
-        info, kept = path.stat(), record.stat()
-        if (int(size), kept.st_mtime_ns) == (info.st_size, info.st_mtime_ns) and len(sha) == 64:
-            return sha
-    except (OSError, ValueError):
-        pass
-    return file_sha256(path)
 
 
 def _try_sha256(paths: list[Path]) -> str:
@@ -236,16 +194,17 @@ def read_files_table(path: Path) -> dict[str, tuple[int, int, str]]:
 
 
 def list_corpus(corpus: Mapping[str, Any], cache: Path | None = None,
-                update_cache: bool = True) -> list[ClipFile]:
+                update_cache: bool = True, rehash: bool = False) -> list[ClipFile]:
     """Every clip file of a corpus with its hash, shard and duplicate status, by clip id.
 
     Parameters
     ----------
     corpus : corpus config entry (``path``, ``format``, ``shards``)
     cache : ``files.tsv`` of an earlier listing: files whose size and mtime are unchanged
-        keep their hash instead of being read again.
+        keep their hash instead of being read again (an edit that keeps both is missed).
     update_cache : rewrite ``cache`` when the listing changed. Only one process may do so
         (the workflow's start-up); jobs that run side by side only read it.
+    rehash : hash every file, whatever the cache says (the config's ``rehash``)
     """
     corpus = corpus_config(corpus)
     root = Path(corpus["path"])
@@ -259,7 +218,7 @@ def list_corpus(corpus: Mapping[str, Any], cache: Path | None = None,
                 size, mtime = sources_stat(sources)
         except OSError:
             size = -1
-        cached = size >= 0 and rel in known and known[rel][:2] == (size, mtime)
+        cached = not rehash and size >= 0 and rel in known and known[rel][:2] == (size, mtime)
         listed.append((rel, size, mtime, sources, known[rel][2] if cached else None))
     # Files not in the cache are hashed by a few threads (hashlib releases the GIL): a cold
     # listing of a large corpus reads at disk speed instead of one core's SHA-256 speed.
@@ -383,7 +342,8 @@ def listing_paths(results: str | Path, corpus: Mapping[str, Any]) -> dict[str, A
             "body_record": base / "body" / "clips.json"}
 
 
-def write_stamps(corpus: Mapping[str, Any], results: str | Path, only: str | int | None = None) -> list[Path]:
+def write_stamps(corpus: Mapping[str, Any], results: str | Path, only: str | int | None = None,
+                 clips: list[ClipFile] | None = None) -> list[Path]:
     """List a corpus and refresh its stamps (see the module docstring); the stamps written.
 
     Called when the workflow starts, for every corpus whose folder exists, and by the
@@ -394,12 +354,15 @@ def write_stamps(corpus: Mapping[str, Any], results: str | Path, only: str | int
     corpus : corpus config entry
     results : the workflow's results folder
     only : a shard number or ``"body"``: refresh that stamp only (default: all)
+    clips : the corpus as :func:`list_corpus` listed it with the cache :func:`listing_paths`
+        names (default: listed here)
     """
     corpus = corpus_config(corpus)
     paths = listing_paths(results, corpus)
     # The listing jobs of one corpus run side by side: only the start-up (only=None) writes
     # the shared hash cache, so no job removes another's temporary file.
-    clips = list_corpus(corpus, cache=paths["files"], update_cache=only is None)
+    if clips is None:
+        clips = list_corpus(corpus, cache=paths["files"], update_cache=only is None)
     written = []
     for k, (stamp, record) in enumerate(zip(paths["shards"], paths["shard_records"])):
         if only is not None and only != k:

@@ -27,6 +27,8 @@ from torquelimits.package.load import TorqueLimits
 
 REQUIRED = ("joint", "angle", "velocity", "torque")
 NUMERIC = ("angle", "velocity", "torque", "time", "frame")
+#: Bad cells named in one error (row order); the rest are counted.
+MAX_BAD_CELLS = 20
 
 
 class TorqueFileError(ValueError):
@@ -72,32 +74,69 @@ def read_torque_table(path: Path) -> dict[str, np.ndarray]:
     path = Path(path)
     if not path.is_file():
         raise TorqueFileError(f"{path}: no such file")
+    csv = path.suffix.lower() in (".csv", ".txt")
     try:
-        if path.suffix.lower() in (".csv", ".txt"):
-            options = pcsv.ConvertOptions(column_types={"joint": pa.string()})
+        if csv:
+            # Only an empty cell is empty ("NaN", "NA" stay what they say, for the error to quote).
+            options = pcsv.ConvertOptions(column_types={"joint": pa.string()}, null_values=[""])
             table = pcsv.read_csv(path, convert_options=options)
         else:
             table = pq.read_table(path)
     except (pa.ArrowInvalid, OSError) as error:
         raise TorqueFileError(f"{path}: cannot read as {'CSV' if path.suffix.lower() == '.csv' else 'Parquet'} "
                               f"({error})") from None
-    return {name: table.column(name).to_numpy(zero_copy_only=False) for name in table.column_names}
+    # A CSV column with empty cells keeps them as None (told apart from a written NaN); a
+    # Parquet null is NaN (as pandas writes NaN).
+    return {name: np.array(column.to_pylist(), dtype=object) if csv and column.null_count
+            else column.to_numpy(zero_copy_only=False)
+            for name, column in zip(table.column_names, table.columns)}
 
 
-def _numeric(path: Path, name: str, values: np.ndarray) -> np.ndarray:
+def plain_number(value: Any) -> str:
+    """A cell as a person reads it: ``NaN``, ``inf``, ``1.5``, ``'x'``, ``an empty cell``."""
+    if value is None or value == "":
+        return "an empty cell"
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, str):
+        try:
+            value = float(value)  # "NaN", "inf" written as text in a column that has text
+        except ValueError:
+            return repr(value)
+    if isinstance(value, float):
+        return "NaN" if np.isnan(value) else ("inf" if value > 0 else "-inf") if np.isinf(value) else f"{value:g}"
+    return repr(value)
+
+
+def _finite_or_none(value: Any) -> float | None:
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        return None
+    return number if np.isfinite(number) else None
+
+
+def _numeric(name: str, values: np.ndarray, bad: list[tuple[int, str]]) -> tuple[np.ndarray, int]:
+    """A column as floats, and the count of its cells that are not finite numbers; the first
+    :data:`MAX_BAD_CELLS` of those go to ``bad`` as (row index, message)."""
     try:
         out = values.astype(float)
     except (TypeError, ValueError):
-        out = None
-    if out is None or not np.isfinite(out).all():
-        for i, value in enumerate(values):
-            try:
-                if np.isfinite(float(value)):
-                    continue
-            except (TypeError, ValueError):
-                pass
-            raise TorqueFileError(f"{path}: column {name!r} row {i + 1}: {value!r} is not a finite number")
-    return out
+        numbers = [_finite_or_none(v) for v in values]
+        out = np.array([np.nan if v is None else v for v in numbers], dtype=float)
+    wrong = np.flatnonzero(~np.isfinite(out))
+    bad += [(int(i), f"column {name!r} row {i + 1}: {plain_number(values[i])} is not a finite number")
+            for i in wrong[:MAX_BAD_CELLS]]
+    return out, len(wrong)
+
+
+def _raise_bad_cells(path: Path, bad: list[tuple[int, str]], count: int, note: str = "") -> None:
+    """One error naming the first :data:`MAX_BAD_CELLS` bad cells in row order, then the rest's count."""
+    if not count:
+        return
+    shown = [message for _, message in sorted(bad)[:MAX_BAD_CELLS]]
+    more = [f"and {count - len(shown)} more"] if count > len(shown) else []
+    raise TorqueFileError(f"{path}: {count} bad cell(s){note}:\n  " + "\n  ".join(shown + more))
 
 
 def read_trajectories(path: Path, joints: list[str], joint_map: Mapping[str, str] | None = None
@@ -128,13 +167,20 @@ def read_trajectories(path: Path, joints: list[str], joint_map: Mapping[str, str
     names = np.array([str(j) for j in columns["joint"]], dtype=object)
     if joint_map:
         names = np.array([joint_map.get(j, j) for j in names], dtype=object)
-    known = set(joints)
-    for i, name in enumerate(names):
-        if name not in known:
-            raise TorqueFileError(f"{path}: column 'joint' row {i + 1}: unknown joint {columns['joint'][i]!r}"
-                                  f"{' (mapped to ' + repr(name) + ')' if joint_map and name != columns['joint'][i] else ''}; "
-                                  f"package joints: {', '.join(joints)} (use --joint-map FILE=PACKAGE)")
-    values = {c: _numeric(path, c, columns[c]) for c in NUMERIC if c in columns}
+    bad: list[tuple[int, str]] = []
+    unknown = np.flatnonzero(~np.isin(names, np.array(joints, dtype=object)))
+    for i in unknown[:MAX_BAD_CELLS]:
+        given = columns["joint"][i]
+        shown = "an empty cell" if given is None else repr(str(given))
+        mapped = f" (mapped to {names[i]!r})" if joint_map and names[i] != str(given) else ""
+        bad.append((int(i), f"column 'joint' row {i + 1}: unknown joint {shown}{mapped}"))
+    values, count = {}, len(unknown)
+    for c in NUMERIC:
+        if c in columns:
+            values[c], wrong = _numeric(c, columns[c], bad)
+            count += wrong
+    note = (f" (package joints: {', '.join(joints)}; use --joint-map FILE=PACKAGE)" if len(unknown) else "")
+    _raise_bad_cells(path, bad, count, note)
     if "time" in values:
         time, label = values["time"], "time (s)"
     elif "frame" in values:

@@ -1,5 +1,7 @@
 """``torquelimits`` command line: info, verify, check and plot a published package.
 
+``verify --deep RESULTS`` also rehashes the intermediates the package was built from (motion
+stores, body tables, samples, limits parts) in the results folder of its run.
 Exit status: 0 success; 1 a check failed (verify mismatch, ``--fail-over`` exceeded); 2 bad
 input (unreadable package or torque file, unknown joint), with the file, column and row named.
 numpy, pyarrow and onnxruntime only, except the plots (matplotlib).
@@ -15,7 +17,7 @@ from typing import Sequence
 import numpy as np
 
 from torquelimits.package.check import TorqueFileError, check_file, format_results
-from torquelimits.package.integrity import PackageIntegrityError, verify_files
+from torquelimits.package.integrity import MANIFEST, PackageIntegrityError, verify_files, verify_intermediates
 from torquelimits.package.load import LimitsError, TorqueLimits, load
 
 SAMPLES_FILE = "plot_samples.parquet"
@@ -94,20 +96,49 @@ def verify_onnx(limits: TorqueLimits, tolerance_nm: float = 1e-3) -> list[str]:
     return problems
 
 
-def cmd_verify(args: argparse.Namespace) -> int:
+def _packages_below(results: Path) -> list[Path]:
+    """The published packages of a results folder: ``models/<name>/<version>/``."""
+    return sorted(p.parent for p in (results / "models").glob(f"*/*/{MANIFEST}") if not p.parent.name.startswith("."))
+
+
+def verify_package(package: Path, results: Path | None) -> int:
+    """:func:`cmd_verify` for one package: hashes, ONNX against the grids and, with ``results``,
+    the intermediates it was built from. Prints one line per check; returns the exit status."""
     try:
-        manifest = verify_files(Path(args.package))
+        manifest = verify_files(package)
     except PackageIntegrityError as error:
         print(f"FAIL hashes: {error}")
         return 1
     print(f"ok   hashes: {len(manifest['files'])} files match manifest.json")
-    problems = verify_onnx(TorqueLimits(Path(args.package), manifest))
+    problems = verify_onnx(TorqueLimits(package, manifest))
     for problem in problems:
         print(f"FAIL onnx: {problem}")
-    if problems:
-        return 1
-    print("ok   onnx: every model reproduces its grid's recorded fit")
-    return 0
+    if not problems:
+        print("ok   onnx: every model reproduces its grid's recorded fit")
+    if results is not None:
+        checked, deep = verify_intermediates(manifest, results)
+        for problem in deep:
+            print(f"FAIL deep: {problem}")
+        if not deep:
+            print(f"ok   deep: {checked} intermediates in {results} match the digests the package was built from")
+        problems += deep
+    return 1 if problems else 0
+
+
+def cmd_verify(args: argparse.Namespace) -> int:
+    results = Path(args.deep) if args.deep else None
+    if args.package:
+        return verify_package(Path(args.package), results)
+    if results is None:
+        raise TorqueFileError("verify needs a package folder, or --deep RESULTS (every package below it)")
+    packages = _packages_below(results)
+    if not packages:
+        raise TorqueFileError(f"{results}: no package below models/<name>/<version>/ (give the package folder)")
+    status = 0
+    for package in packages:
+        print(f"package {package}")
+        status = max(status, verify_package(package, results))
+    return status
 
 
 def _joint_map(items: Sequence[str]) -> dict[str, str]:
@@ -198,8 +229,13 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("package")
     _body_args(p)
     p.set_defaults(func=cmd_info)
-    p = sub.add_parser("verify", help="recheck every hash and the ONNX files against the grids")
-    p.add_argument("package")
+    p = sub.add_parser("verify", help="recheck every hash and the ONNX files against the grids",
+                       description="With --deep RESULTS, also recheck the intermediates the package was "
+                       "built from (motion stores, body tables, samples, limits parts) in the results folder "
+                       "of its run; without PACKAGE, every package below RESULTS/models/.")
+    p.add_argument("package", nargs="?")
+    p.add_argument("--deep", metavar="RESULTS",
+                   help="the run's results folder: recheck the intermediates recorded in the manifest")
     p.set_defaults(func=cmd_verify)
     p = sub.add_parser("check", help="how often a torque trajectory leaves the human range",
                        description="TORQUES: Parquet or CSV, one row per frame and joint, columns "

@@ -2,7 +2,9 @@
 
 Needs numpy, pyarrow and onnxruntime only (the ``consumer`` install): no pandas, torch,
 Snakemake or body-model libraries. Every file is checked against the manifest's hashes before
-anything is read, so a tampered or partial package is refused with the file named.
+anything is read, so a tampered or partial package is refused with the file named; so is a file
+that is a symbolic link, or a manifest entry that resolves outside the package folder (named
+with where it points). The package folder itself may be reached through a link.
 
 Joint names are the package's own: ``<joint>_<side>`` from ``samples_summary.parquet`` (e.g.
 ``knee_left``), or the joint alone when it has no side or already names it.
@@ -351,7 +353,8 @@ def load(path: str | Path, body_mass: float | None = None, height: float | None 
     Raises
     ------
     PackageIntegrityError
-        A file is missing, extra, or does not match its manifest hash (named in the message).
+        A file is missing, extra, a symbolic link, outside the package, or does not match its
+        manifest hash (named in the message).
     LimitsError
         Rescaling asked of a package without normalised limits, or a bad body size.
     """

@@ -1,17 +1,19 @@
-"""Provenance of a package: content hashes of inputs and files, library versions, git state."""
+"""Provenance of a package: content hashes of inputs, files and intermediates, library versions, git state."""
 
 from __future__ import annotations
 
 import hashlib
+import os
 import platform
 import subprocess
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 import pandas as pd
 
 from torquelimits.core.config import complete_config
+from torquelimits.core.digests import recorded_sha256
 
 
 def corpus_content_hash(manifests: Sequence[pd.DataFrame]) -> str:
@@ -39,6 +41,31 @@ def corpus_content_hash(manifests: Sequence[pd.DataFrame]) -> str:
     for clip_id, sha in sorted(set(pairs)):
         digest.update(f"{clip_id}\t{sha}\n".encode())
     return digest.hexdigest()
+
+
+def intermediate_digests(results: str | Path, verified: Mapping[str | Path, str] | None = None,
+                         recorded: Iterable[str | Path] = ()) -> dict[str, str]:
+    """The manifest's ``intermediates``: path below the results folder -> SHA-256.
+
+    Parameters
+    ----------
+    results : the run's results folder (paths are recorded relative to it, POSIX, so that
+        ``torquelimits verify --deep RESULTS`` finds them wherever the folder is mounted)
+    verified : path -> digest of intermediates the caller has just checked against their
+        writers' records (the limits parts, the body tables it reads)
+    recorded : intermediates the package step does not read (motion stores, samples): their
+        writers' recorded digests (:func:`torquelimits.core.digests.recorded_sha256`; the jobs
+        that read them checked their bytes against the same records)
+
+    Returns
+    -------
+    dict, sorted by path
+    """
+    root = os.path.abspath(results)
+    digests = {Path(p): sha for p, sha in (verified or {}).items()}
+    digests.update({Path(p): recorded_sha256(p) for p in recorded if Path(p) not in digests})
+    return dict(sorted((Path(os.path.relpath(os.path.abspath(p), root)).as_posix(), sha)
+                       for p, sha in digests.items()))
 
 
 #: Keys of a section that say where files are, not what the package contains.

@@ -15,7 +15,8 @@ The full ``config`` and ``limits_config`` are recorded but are not identity: the
 paths (``results``, ``body.cache_dir``, ``limits.models_dir``), and moving outputs does not
 change a package; ``content_config``
 (:func:`~torquelimits.package.provenance.content_config`) is the identity's config. The git
-commit and library versions are provenance of the first publication, not content.
+commit, the library versions and the digests of the intermediates (``intermediates``: motion
+stores, body tables, samples, limits parts) are provenance of the first publication, not content.
 
 Over 400 lines: writing, the publication checks and publishing share the identity rules above;
 the parts they assemble are in :mod:`torquelimits.package.parts`.
@@ -41,8 +42,8 @@ from torquelimits.limits import coordinates as jc
 from torquelimits.limits.fit import fit_limit_models, resolve_limits_config
 from torquelimits.limits.stream import frame_runs
 from torquelimits.package.card import model_card, write_plots
-from torquelimits.ingest.listing import recorded_sha256
-from torquelimits.package.integrity import file_sha256, verify_files
+from torquelimits.core.digests import file_sha256, recorded_sha256
+from torquelimits.package.integrity import verify_files
 from torquelimits.package.normalised import write_consumer_files
 from torquelimits.package.parts import Parts, data_statistics, data_summary, fitted_limits, read_parts, write_part
 from torquelimits.package.provenance import (content_config, corpus_content_hash, git_state, library_versions,
@@ -50,7 +51,7 @@ from torquelimits.package.provenance import (content_config, corpus_content_hash
 
 PACKAGE_FORMAT = 1
 #: Manifest fields that are provenance, not content (see the module docstring).
-IDENTITY_EXCLUDED = ("created_at", "git", "versions", "config", "limits_config")
+IDENTITY_EXCLUDED = ("created_at", "git", "versions", "config", "limits_config", "intermediates")
 
 
 class PackageError(ValueError):
@@ -64,7 +65,8 @@ class PackageVersionConflict(PackageError):
 def write_package(directory: Path, parts: Parts, *, name: str, version: str, limits: Mapping[str, Any],
                   full_config: Mapping[str, Any], inputs: Mapping[str, Any],
                   created_at: str | None = None, git: Mapping[str, Any] | None = None,
-                  subject_sizes: pd.DataFrame | None = None) -> dict:
+                  subject_sizes: pd.DataFrame | None = None,
+                  intermediates: Mapping[str, str] | None = None) -> dict:
     """Write every package file into an existing empty directory, from merged parts.
 
     Parameters
@@ -84,6 +86,10 @@ def write_package(directory: Path, parts: Parts, *, name: str, version: str, lim
     subject_sizes : DataFrame, optional
         ``corpus, subject, mass_kg, height_m`` (the parts were written with them): adds the
         normalised limits and the Anderson 2007 bound (plots, model card).
+    intermediates : mapping, optional
+        Path below the results folder -> SHA-256 of every intermediate the package was built
+        from (:func:`torquelimits.package.provenance.intermediate_digests`), recorded as the
+        manifest's ``intermediates`` (provenance, not identity; ``torquelimits verify --deep``).
 
     Returns
     -------
@@ -122,6 +128,8 @@ def write_package(directory: Path, parts: Parts, *, name: str, version: str, lim
         "git": dict(git) if git is not None else git_state(),
         **consumer_manifest,
     }
+    if intermediates is not None:
+        manifest["intermediates"] = dict(sorted(intermediates.items()))
     (directory / "manifest.json").write_text(
         json.dumps(to_jsonable(manifest), indent=2, sort_keys=True) + "\n", encoding="utf-8")
     return manifest
@@ -244,13 +252,15 @@ def publish_parts(part_dirs: Sequence[Path], corpus_manifests: Sequence[pd.DataF
                   limits_config: Mapping[str, Any] | None, full_config: Mapping[str, Any], *,
                   models_root: Path | None = None, input_files: Iterable[Path] = (),
                   created_at: str | None = None, git: Mapping[str, Any] | None = None,
-                  subject_sizes: pd.DataFrame | None = None, target: PackageTarget | None = None
-                  ) -> dict[str, Any]:
+                  subject_sizes: pd.DataFrame | None = None, target: PackageTarget | None = None,
+                  intermediates: Mapping[str, str] | None = None) -> dict[str, Any]:
     """Assemble parts (in joint-config order) into a package and publish it atomically.
 
     Parameters as for :func:`build_and_publish`, with ``part_dirs`` the parts of every
     modelled joint (:mod:`torquelimits.package.parts`) instead of the samples; ``target``
-    (:func:`package_target`) replaces the config, manifest and input arguments when given.
+    (:func:`package_target`) replaces the config, manifest and input arguments when given;
+    ``intermediates`` as for :func:`write_package`. An existing identical version keeps its
+    manifest, with the intermediates of its first publication.
 
     Returns
     -------
@@ -264,7 +274,7 @@ def publish_parts(part_dirs: Sequence[Path], corpus_manifests: Sequence[pd.DataF
     try:
         write_package(staging, read_parts(part_dirs), name=target.name, version=target.version,
                       limits=target.limits, full_config=target.full_config, inputs=target.inputs,
-                      created_at=created_at, git=git, subject_sizes=subject_sizes)
+                      created_at=created_at, git=git, subject_sizes=subject_sizes, intermediates=intermediates)
         status = publish_directory(staging, target.destination)
     finally:
         shutil.rmtree(staging, ignore_errors=True)
