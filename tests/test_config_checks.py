@@ -72,6 +72,14 @@ def test_a_clip_in_two_corpora_is_refused_with_both_files(tmp_path):
     assert shared_clip_problems(corpora) == []  # empty files are not compared
 
 
+def _failed_dry_run(folder):
+    """Stdout and stderr of ``snakemake -n`` on ``folder/config.yaml``, which must fail."""
+    result = subprocess.run([sys.executable, "-m", "snakemake", "--snakefile", str(REPO / "Snakefile"), "--directory",
+                             str(folder), "--configfile", str(folder / "config.yaml"), "-n"],
+                            capture_output=True, text=True, timeout=300)
+    assert result.returncode != 0
+    return result.stdout + result.stderr
+
 @pytest.mark.slow  # runs Snakemake (a dry run) once per case
 @pytest.mark.parametrize("change,message", [
     (lambda c, d: c["corpora"].append(dict(c["corpora"][0], path=str(d))), "the name 'demo' is used by 2 corpora"),
@@ -88,11 +96,7 @@ def test_config_mistakes_stop_the_workflow_at_start_up(tmp_path, change, message
     config = yaml.safe_load((REPO / "config.yaml").read_text())
     change(config, tmp_path)
     (tmp_path / "config.yaml").write_text(yaml.safe_dump(config))
-    result = subprocess.run([sys.executable, "-m", "snakemake", "--snakefile", str(REPO / "Snakefile"), "--directory",
-                             str(tmp_path), "--configfile", str(tmp_path / "config.yaml"), "-n"],
-                            capture_output=True, text=True, timeout=300)
-    assert result.returncode != 0
-    output = result.stdout + result.stderr
+    output = _failed_dry_run(tmp_path)
     assert message in output
     assert "Failed validating" not in output and len(output.splitlines()) < 10  # no schema dump
     assert not (tmp_path / "results").exists()  # stopped before doing anything
@@ -105,11 +109,7 @@ def test_corpora_that_share_a_clip_stop_the_workflow_at_start_up(tmp_path):
         (tmp_path / name / f"{name}_01.bvh").write_bytes(data)
     config = {"corpora": [{"name": n, "path": str(tmp_path / n)} for n in "ab"]}
     (tmp_path / "config.yaml").write_text(yaml.safe_dump(config))
-    result = subprocess.run([sys.executable, "-m", "snakemake", "--snakefile", str(REPO / "Snakefile"), "--directory",
-                             str(tmp_path), "--configfile", str(tmp_path / "config.yaml"), "-n"],
-                            capture_output=True, text=True, timeout=300)
-    assert result.returncode != 0
-    output = result.stdout + result.stderr
+    output = _failed_dry_run(tmp_path)
     assert (f"corpora a and b share 1 clip(s) by content ({tmp_path / 'a' / 'a_01.bvh'} = {tmp_path / 'b' / 'b_01.bvh'})"
             in output), output[-2000:]
     assert not (tmp_path / "results" / "a" / "listing" / "shard0.tsv").exists()  # no stamp written
