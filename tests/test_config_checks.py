@@ -80,6 +80,7 @@ def _failed_dry_run(folder):
     assert result.returncode != 0
     return result.stdout + result.stderr
 
+
 @pytest.mark.slow  # runs Snakemake (a dry run) once per case
 @pytest.mark.parametrize("change,message", [
     (lambda c, d: c["corpora"].append(dict(c["corpora"][0], path=str(d))), "the name 'demo' is used by 2 corpora"),
